@@ -1,0 +1,1 @@
+"""give-drake: GIVE (Gesture Intent via Visual-Semantic Enhancement) in Drake."""
