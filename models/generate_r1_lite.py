@@ -112,7 +112,7 @@ def _link_geometry(name: str, extents: dict) -> str:
         xyz = [PAD_X0 + PAD_SIZE[0] / 2, y, 0.0]
         out += _geometry("visual", f"{name}_pad", xyz, [0, 0, 0], _box(PAD_SIZE), DARK)
         out += _geometry("collision", f"{name}_pad", xyz, [0, 0, 0], _box(PAD_SIZE), None,
-                         hydro=False)
+                         hydro=True)
         return out
     if name.startswith("wheel_motor"):
         shape = '<cylinder radius="0.07" length="0.048"/>'

@@ -101,12 +101,12 @@
   <link name="left_gripper_finger_link1">
     <inertial><origin xyz="-0.0195895896 -0.0151136845 0.00542254359" rpy="0 0 0"/><mass value="0.0202"/><inertia ixx="2.40569358e-06" ixy="0" ixz="0" iyy="5.71079298e-06" iyz="0" izz="6.48482184e-06"/></inertial>
     <visual name="left_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><material name="left_gripper_finger_link1_pad_mat"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision name="left_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
+    <collision name="left_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:rigid_hydroelastic/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
   </link>
   <link name="left_gripper_finger_link2">
     <inertial><origin xyz="-0.0195895858 0.0151136894 -0.00542254357" rpy="0 0 0"/><mass value="0.0202"/><inertia ixx="2.4056934e-06" ixy="0" ixz="0" iyy="5.71079322e-06" iyz="0" izz="6.48482187e-06"/></inertial>
     <visual name="left_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><material name="left_gripper_finger_link2_pad_mat"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision name="left_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
+    <collision name="left_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:rigid_hydroelastic/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
   </link>
   <link name="right_arm_base_link">
     <inertial><origin xyz="0.0030333226 -0.000695374211 0.0297999914" rpy="0 0 0"/><mass value="0.786"/><inertia ixx="0.000209638955" ixy="0" ixz="0" iyy="0.000199797108" iyz="0" izz="0.000237459887"/></inertial>
@@ -154,12 +154,12 @@
   <link name="right_gripper_finger_link1">
     <inertial><origin xyz="-0.0195895896 -0.0151136845 0.00542254359" rpy="0 0 0"/><mass value="0.0202"/><inertia ixx="2.40569358e-06" ixy="0" ixz="0" iyy="5.71079298e-06" iyz="0" izz="6.48482184e-06"/></inertial>
     <visual name="right_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><material name="right_gripper_finger_link1_pad_mat"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision name="right_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
+    <collision name="right_gripper_finger_link1_pad"><origin xyz="0.023 -0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:rigid_hydroelastic/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
   </link>
   <link name="right_gripper_finger_link2">
     <inertial><origin xyz="-0.0195895858 0.0151136894 -0.00542254357" rpy="0 0 0"/><mass value="0.0202"/><inertia ixx="2.4056934e-06" ixy="0" ixz="0" iyy="5.71079322e-06" iyz="0" izz="6.48482187e-06"/></inertial>
     <visual name="right_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><material name="right_gripper_finger_link2_pad_mat"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision name="right_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
+    <collision name="right_gripper_finger_link2_pad"><origin xyz="0.023 0.009453 0" rpy="0 0 0"/><geometry><box size="0.05 0.008 0.022"/></geometry><drake:proximity_properties><drake:rigid_hydroelastic/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.1"/></drake:proximity_properties></collision>
   </link>
   <link name="left_gripper_tcp"/>
   <link name="right_gripper_tcp"/>

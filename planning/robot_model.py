@@ -24,10 +24,11 @@ import pinocchio as pin
 
 URDF_PATH = Path(__file__).resolve().parent.parent / "models" / "r1_lite.urdf"
 
-# Torso held fixed (torso_joint1..3, rad): the chest stays upright (joint1 and
-# joint3 cancel) and leans 0.3 rad at the hip, so the right arm reaches the
-# table locations and the handover zone (see BUILD.md).
-NOMINAL_TORSO = (0.3, 0.0, 0.3)
+# Torso held fixed (torso_joint1..3, rad): 0.3 rad forward at the hip and the
+# chest pitched 0.4 rad forward, so the head camera (30 deg down on the chest)
+# sees the table locations and the human's hand, and the right arm reaches the
+# table locations and the handover zone (sweep in BUILD.md).
+NOMINAL_TORSO = (0.3, 0.0, -0.1)
 
 # Arm home poses (joint1..6, rad): elbow up and back (the A1X elbow never drops
 # below the shoulder), forearm forward, gripper pointing down-forward,

@@ -1,0 +1,95 @@
+"""The whole GIVE diagram: station + human actor + robot controllers.
+
+``MakeGiveDiagram(scenario, meshcat=None)`` wires
+
+    HumanActor ──► station.human_desired_state
+    station.robot_state ──► RobotStateDemux ──► (controllers)
+    RobotCommandMux ──► station.robot_desired_state
+
+and returns ``GiveDiagram`` (the Diagram plus handles to its parts).  Until a
+policy is configured the RobotCommandMux has its arm inputs unconnected, which
+holds every joint at the home pose (the hold-still controller).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from give_drake.human_actor import HumanActor
+from give_drake.image_recorder import ImageRecorder
+from give_drake.robot_command import RobotCommandMux, RobotStateDemux
+from give_drake.scenario import Scenario
+from give_drake.station import (FRUIT_REST_HEIGHT, MakeGiveStation, home_positions,
+                                robot_joint_names, station_plant)
+
+
+@dc.dataclass
+class GiveDiagram:
+    diagram: object
+    station: object
+    plant: object
+    human_actor: object
+    command_mux: object
+    state_demux: object
+    scenario: Scenario
+    sinks: dict = dc.field(default_factory=dict)
+
+    @property
+    def video(self):
+        return self.sinks.get("head_rgb")
+
+    def close_recorders(self) -> None:
+        for sink in self.sinks.values():
+            sink.close()
+
+    def system(self, name: str):
+        return self.diagram.GetSubsystemByName(name)
+
+
+def target_position(scenario: Scenario) -> np.ndarray:
+    placement = scenario.target_placement()
+    x, y = scenario.object_xy(placement)
+    return np.array([x, y, scenario.table.height + FRUIT_REST_HEIGHT[placement.name]])
+
+
+def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = None) -> GiveDiagram:
+    """Build the diagram; ``recorders`` maps a station image port to
+    ``(period, sink)`` and adds an ImageRecorder feeding ``sink``."""
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeGiveStation(scenario, meshcat))
+    plant = station_plant(station)
+    robot = plant.GetModelInstanceByName("r1_lite")
+    human = plant.GetModelInstanceByName("human")
+
+    actor = builder.AddNamedSystem("human_actor", HumanActor(
+        plant, human, scenario.human_actor,
+        pointing_hand_position_W=np.array(scenario.human.pointing_hand_position),
+        target_position_W=target_position(scenario),
+        handover_palm_position_W=np.array(scenario.human.handover_palm_position),
+        seed=scenario.random_seed))
+    builder.Connect(actor.GetOutputPort("human_desired_state"),
+                    station.GetInputPort("human_desired_state"))
+
+    names = robot_joint_names(plant, robot)
+    mux = builder.AddNamedSystem("robot_command", RobotCommandMux(names, home_positions(names)))
+    builder.Connect(mux.GetOutputPort("robot_desired_state"),
+                    station.GetInputPort("robot_desired_state"))
+    demux = builder.AddNamedSystem("robot_state", RobotStateDemux(names))
+    builder.Connect(station.GetOutputPort("robot_state"), demux.GetInputPort("robot_state"))
+
+    for port in ("head_rgb", "head_depth", "head_label", "wrist_rgb", "body_poses"):
+        if station.HasOutputPort(port):
+            builder.ExportOutput(station.GetOutputPort(port), port)
+    for port in ("phase", "true_gesture"):
+        builder.ExportOutput(actor.GetOutputPort(port), f"human_{port}")
+    sinks = {}
+    for port, (period, sink) in (recorders or {}).items():
+        recorder = builder.AddNamedSystem(f"{port}_recorder", ImageRecorder(period, sink))
+        builder.Connect(station.GetOutputPort(port), recorder.GetInputPort("rgb_image"))
+        sinks[port] = sink
+    diagram = builder.Build()
+    diagram.set_name("give")
+    return GiveDiagram(diagram, station, plant, actor, mux, demux, scenario, sinks)

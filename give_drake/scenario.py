@@ -1,0 +1,218 @@
+"""Scenario files: the dataclasses behind ``diagrams/*.yaml`` and their loader.
+
+A scenario says where everything is and how the episode runs: seed, setting,
+table, fruit placements (named table locations A, B, C or explicit poses), the
+target, the participant and the human's pointing / handover positions, cameras,
+and the simulation step and duration.  Later sections (perception, prompt,
+policy, safety) are added by the systems that read them.
+
+``load_scenario`` checks the YAML against the schema first, so a bad file gives
+one line naming the file, the field and the value (``ScenarioError``), and the
+CLI turns that into exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+FRUITS = ("peach", "mango", "carrot")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names file, field and value."""
+
+
+@dc.dataclass
+class TableConfig:
+    height: float = 0.72                 # table top above the floor (m)
+    center_xy: list[float] = dc.field(default_factory=lambda: [0.82, -0.10])
+    size_xy: list[float] = dc.field(default_factory=lambda: [0.60, 1.20])
+    thickness: float = 0.04
+
+
+@dc.dataclass
+class ObjectPlacement:
+    """One fruit on the table: at a named location, or at an explicit x, y."""
+
+    name: str = "peach"
+    location: str = ""                   # "A", "B", "C", or "" with xy given
+    xy: list[float] = dc.field(default_factory=list)
+    yaw: float = 0.0                     # rotation about world z (rad)
+
+
+@dc.dataclass
+class HumanConfig:
+    participant: str = "seen"            # a name from participants_file
+    participants_file: str = "participants.yaml"   # relative to diagrams/
+    pointing_hand_position: list[float] = dc.field(default_factory=lambda: [1.10, -0.15, 1.00])
+    handover_palm_position: list[float] = dc.field(default_factory=lambda: [0.90, -0.38, 0.94])
+    far_hand: bool = False
+
+
+@dc.dataclass
+class CameraConfig:
+    width: int = 640
+    height: int = 480
+    fov_y_deg: float = 73.51
+    rate_hz: float = 10.0
+    near: float = 0.05
+    far: float = 5.0
+    enabled: bool = True
+
+
+def _default_locations() -> dict[str, list[float]]:
+    return {"A": [0.68, 0.02], "B": [0.72, -0.20], "C": [0.68, -0.42]}
+
+
+def _default_objects() -> list[ObjectPlacement]:
+    return [ObjectPlacement("peach", "A"), ObjectPlacement("mango", "B"),
+            ObjectPlacement("carrot", "C")]
+
+
+@dc.dataclass
+class Scenario:
+    random_seed: int = 0
+    setting: int = 1
+    table: TableConfig = dc.field(default_factory=TableConfig)
+    locations: dict[str, list[float]] = dc.field(default_factory=_default_locations)
+    objects: list[ObjectPlacement] = dc.field(default_factory=_default_objects)
+    target: str = "peach"
+    human: HumanConfig = dc.field(default_factory=HumanConfig)
+    head_camera: CameraConfig = dc.field(default_factory=CameraConfig)
+    wrist_camera: CameraConfig = dc.field(
+        default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
+    time_step: float = 0.002
+    duration: float = 20.0
+    control_period: float = 0.01
+
+    def object_xy(self, placement: ObjectPlacement) -> list[float]:
+        return list(placement.xy) if placement.xy else list(self.locations[placement.location])
+
+    def target_placement(self) -> ObjectPlacement:
+        return next(p for p in self.objects if p.name == self.target)
+
+
+# --- structural check of the raw YAML against the dataclasses -----------------
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _check_value(value, tp, where: str) -> None:
+    origin = typing.get_origin(tp)
+    if dc.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenarioError(f"field '{where}' must be a mapping, got {value!r}")
+        _check_mapping(value, tp, where)
+    elif origin is list:
+        if not isinstance(value, list):
+            raise ScenarioError(f"field '{where}' must be a list, got {value!r}")
+        (item,) = typing.get_args(tp)
+        for i, v in enumerate(value):
+            _check_value(v, item, f"{where}[{i}]")
+    elif origin is dict:
+        if not isinstance(value, dict):
+            raise ScenarioError(f"field '{where}' must be a mapping, got {value!r}")
+        _, item = typing.get_args(tp)
+        for k, v in value.items():
+            _check_value(v, item, f"{where}.{k}")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"field '{where}' must be a number, got {value!r}")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"field '{where}' must be an integer, got {value!r}")
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"field '{where}' must be true or false, got {value!r}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"field '{where}' must be a string, got {value!r}")
+    else:
+        raise ScenarioError(f"field '{where}' has unsupported type {_type_name(tp)}")
+
+
+def _check_mapping(data: dict, schema, where: str = "") -> None:
+    hints = typing.get_type_hints(schema)
+    for key, value in data.items():
+        path = f"{where}.{key}" if where else str(key)
+        if key not in hints:
+            raise ScenarioError(f"unknown field '{path}'")
+        _check_value(value, hints[key], path)
+
+
+def check_scenario_data(data, schema=None) -> None:
+    """Raise ScenarioError if raw YAML ``data`` does not fit ``schema``."""
+    schema = schema or Scenario
+    if data is None:
+        return
+    if not isinstance(data, dict):
+        raise ScenarioError(f"top level must be a mapping, got {type(data).__name__}")
+    _check_mapping(data, schema)
+
+
+def check_semantics(s: Scenario) -> None:
+    """Cross-field checks: names exist, positions lie on the table, times > 0."""
+    if s.setting not in (1, 2):
+        raise ScenarioError(f"field 'setting' must be 1 or 2, got {s.setting}")
+    for key, xy in s.locations.items():
+        if len(xy) != 2:
+            raise ScenarioError(f"field 'locations.{key}' must be [x, y], got {xy}")
+    names = [p.name for p in s.objects]
+    for i, p in enumerate(s.objects):
+        if p.name not in FRUITS:
+            raise ScenarioError(f"field 'objects[{i}].name': unknown object '{p.name}' "
+                                f"(known: {', '.join(FRUITS)})")
+        if p.xy and len(p.xy) != 2:
+            raise ScenarioError(f"field 'objects[{i}].xy' must be [x, y], got {p.xy}")
+        if not p.xy and p.location not in s.locations:
+            raise ScenarioError(f"field 'objects[{i}].location': unknown location "
+                                f"'{p.location}' (known: {', '.join(s.locations)})")
+        x, y = s.object_xy(p)
+        (cx, cy), (sx, sy) = s.table.center_xy, s.table.size_xy
+        margin = 0.03
+        if not (abs(x - cx) <= sx / 2 - margin and abs(y - cy) <= sy / 2 - margin):
+            raise ScenarioError(f"field 'objects[{i}]': {p.name} at ({x:.3f}, {y:.3f}) "
+                                "is outside the table")
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"field 'objects': each fruit may appear once, got {names}")
+    if s.target not in names:
+        raise ScenarioError(f"field 'target': '{s.target}' is not among the objects {names}")
+    for field in ("time_step", "duration", "control_period"):
+        if getattr(s, field) <= 0:
+            raise ScenarioError(f"field '{field}' must be positive, got {getattr(s, field)}")
+    for cam_name in ("head_camera", "wrist_camera"):
+        cam = getattr(s, cam_name)
+        if cam.width <= 0 or cam.height <= 0 or cam.rate_hz <= 0:
+            raise ScenarioError(f"field '{cam_name}': width, height and rate_hz must be positive")
+    for field in ("pointing_hand_position", "handover_palm_position"):
+        if len(getattr(s.human, field)) != 3:
+            raise ScenarioError(f"field 'human.{field}' must be [x, y, z]")
+
+
+def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Load and check a scenario file; errors are ScenarioError naming the file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file ({e.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+        check_scenario_data(data)
+        scenario = yaml_load_typed(schema=Scenario, data=text) if data else Scenario()
+        for key, value in (overrides or {}).items():
+            setattr(scenario, key, value)
+        check_semantics(scenario)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    except ScenarioError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    except (RuntimeError, ValueError) as e:
+        raise ScenarioError(f"{path}: {str(e).splitlines()[0]}") from None
+    return scenario
