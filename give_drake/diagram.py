@@ -22,7 +22,8 @@ from give_drake.human_actor import HumanActor
 from give_drake.image_recorder import ImageRecorder
 from give_drake.robot_command import RobotCommandMux, RobotStateDemux
 from give_drake.scenario import Scenario
-from give_drake.station import (FRUIT_REST_HEIGHT, MakeGiveStation, home_positions,
+from give_drake.scenario import FRUIT_REST_HEIGHT
+from give_drake.station import (MakeGiveStation, home_positions,
                                 robot_joint_names, station_plant)
 
 

@@ -11,8 +11,8 @@ one line naming the file, the field and the value (``ScenarioError``), and the
 CLI turns that into exit code 2.
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed reads the field
+# types at run time and needs them as real types, not strings.
 import dataclasses as dc
 import typing
 from pathlib import Path
@@ -21,6 +21,9 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 FRUITS = ("peach", "mango", "carrot")
+# Height of each fruit's centre above the table when resting (m): peach sphere
+# r 3.5 cm, mango ellipsoid 10 x 7 x 7 cm lying flat, carrot capsule r 1.5 cm.
+FRUIT_REST_HEIGHT = {"peach": 0.035, "mango": 0.035, "carrot": 0.015}
 
 
 class ScenarioError(ValueError):
@@ -90,10 +93,10 @@ class Scenario:
     duration: float = 20.0
     control_period: float = 0.01
 
-    def object_xy(self, placement: ObjectPlacement) -> list[float]:
+    def object_xy(self, placement) -> list:
         return list(placement.xy) if placement.xy else list(self.locations[placement.location])
 
-    def target_placement(self) -> ObjectPlacement:
+    def target_placement(self):
         return next(p for p in self.objects if p.name == self.target)
 
 
@@ -195,7 +198,7 @@ def check_semantics(s: Scenario) -> None:
             raise ScenarioError(f"field 'human.{field}' must be [x, y, z]")
 
 
-def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+def load_scenario(path, overrides=None) -> "Scenario":
     """Load and check a scenario file; errors are ScenarioError naming the file."""
     path = Path(path)
     try:

@@ -46,12 +46,11 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
 
 from give_drake.human_model import Participant, add_human, load_participants
 from give_drake.paths import DIAGRAMS_DIR, MODELS_DIR, R1_LITE_URDF, add_give_models_package
-from give_drake.scenario import CameraConfig, Scenario
+from give_drake.scenario import FRUIT_REST_HEIGHT, CameraConfig, Scenario, ScenarioError
 from planning.robot_model import GRIPPER_OPEN, HOME_ARM, NOMINAL_TORSO
 
 RENDERER = "give_vtk"
 ROBOT = "r1_lite"
-FRUIT_REST_HEIGHT = {"peach": 0.035, "mango": 0.035, "carrot": 0.015}
 
 
 @dc.dataclass
@@ -148,7 +147,6 @@ def make_camera(cfg: CameraConfig, parent_frame_id, X_PB=RigidTransform()):
 def participant_for(scenario: Scenario) -> Participant:
     participants = load_participants(DIAGRAMS_DIR / scenario.human.participants_file)
     if scenario.human.participant not in participants:
-        from give_drake.scenario import ScenarioError
         raise ScenarioError(f"field 'human.participant': unknown participant "
                             f"'{scenario.human.participant}' (known: {', '.join(participants)})")
     return participants[scenario.human.participant]
@@ -170,8 +168,11 @@ def _add_cameras(builder, plant, scenario: Scenario, robot):
     return cameras
 
 
-def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = None):
-    """Build the station Diagram for ``scenario`` (see the module docstring)."""
+def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = None,
+                    include_human: bool = True):
+    """Build the station Diagram for ``scenario`` (see the module docstring).
+
+    ``include_human=False`` leaves the human out (physics tests of the robot)."""
     builder = DiagramBuilder()
     plant_config = MultibodyPlantConfig(time_step=scenario.time_step,
                                         discrete_contact_approximation="sap",
@@ -183,7 +184,7 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     add_give_models_package(parser)
     robot = _add_robot(plant, parser, gains or PdGains())
     _add_table_and_fruits(plant, parser, scenario)
-    human = add_human(plant, parser, participant_for(scenario))
+    human = add_human(plant, parser, participant_for(scenario)) if include_human else None
     plant.Finalize()
     _filter_robot_self_collisions(plant, scene_graph, robot)
 
@@ -200,9 +201,10 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
                                        MeshcatVisualizerParams(role=Role.kIllustration))
 
     builder.ExportInput(plant.get_desired_state_input_port(robot), "robot_desired_state")
-    builder.ExportInput(plant.get_desired_state_input_port(human), "human_desired_state")
+    if human is not None:
+        builder.ExportInput(plant.get_desired_state_input_port(human), "human_desired_state")
+        builder.ExportOutput(plant.get_state_output_port(human), "human_state")
     builder.ExportOutput(plant.get_state_output_port(robot), "robot_state")
-    builder.ExportOutput(plant.get_state_output_port(human), "human_state")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")

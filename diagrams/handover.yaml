@@ -1,0 +1,26 @@
+# Default GIVE handover scenario (setting 1): three fruits at table locations A, B, C,
+# the seen participant points at the peach, then offers an open palm for the handover.
+random_seed: 0
+setting: 1
+table:
+  height: 0.72
+  center_xy: [0.82, -0.10]
+  size_xy: [0.60, 1.20]
+locations:
+  A: [0.68, 0.02]
+  B: [0.72, -0.20]
+  C: [0.68, -0.42]
+objects:
+  - {name: peach, location: A}
+  - {name: mango, location: B}
+  - {name: carrot, location: C}
+target: peach
+human:
+  participant: seen
+  pointing_hand_position: [1.10, -0.15, 1.00]
+  handover_palm_position: [0.90, -0.38, 0.94]
+head_camera: {width: 640, height: 480, fov_y_deg: 73.51, rate_hz: 10.0}
+wrist_camera: {width: 320, height: 240, fov_y_deg: 58.0, rate_hz: 10.0}
+time_step: 0.002
+control_period: 0.01
+duration: 20.0

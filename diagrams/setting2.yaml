@@ -1,0 +1,18 @@
+# Setting 2: a second spatial layout -- the fruits closer together and permuted, so
+# pointing directions differ by less (the spatial-ambiguity case of the paper).
+random_seed: 100
+setting: 2
+locations:
+  A: [0.70, -0.04]
+  B: [0.74, -0.20]
+  C: [0.70, -0.36]
+objects:
+  - {name: carrot, location: A}
+  - {name: peach, location: B}
+  - {name: mango, location: C}
+target: mango
+human:
+  participant: seen
+  pointing_hand_position: [1.10, -0.20, 1.00]
+  handover_palm_position: [0.90, -0.38, 0.94]
+duration: 20.0
