@@ -40,11 +40,10 @@ from pydrake.geometry import (ClippingRange, CollisionFilterDeclaration, ColorRe
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, MultibodyPlantConfig)
-from pydrake.multibody.tree import PdControllerGains
+from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
 
-from give_drake.human_model import Participant, add_human, load_participants
 from give_drake.paths import DIAGRAMS_DIR, MODELS_DIR, R1_LITE_URDF, add_give_models_package
 from give_drake.scenario import FRUIT_REST_HEIGHT, CameraConfig, Scenario, ScenarioError
 from planning.robot_model import GRIPPER_OPEN, HOME_ARM, NOMINAL_TORSO
@@ -83,9 +82,16 @@ def home_positions(joint_names: list[str], torso=NOMINAL_TORSO, arms=None,
     return np.array([values[n] for n in joint_names])
 
 
+def instance_actuators(plant, instance) -> list:
+    """The instance's actuators; works before Finalize (unlike
+    GetJointActuatorIndices)."""
+    actuators = (plant.get_joint_actuator(JointActuatorIndex(i))
+                 for i in range(plant.num_actuators()))
+    return [a for a in actuators if a.model_instance() == instance]
+
+
 def _set_robot_gains(plant, instance, gains: PdGains) -> None:
-    for index in plant.GetJointActuatorIndices(instance):
-        actuator = plant.get_joint_actuator(index)
+    for actuator in instance_actuators(plant, instance):
         name = actuator.joint().name()
         if name.startswith("torso"):
             kp, kd = gains.torso_kp, gains.torso_kd
@@ -144,7 +150,9 @@ def make_camera(cfg: CameraConfig, parent_frame_id, X_PB=RigidTransform()):
                       DepthRenderCamera(core, DepthRange(cfg.near, cfg.far)))
 
 
-def participant_for(scenario: Scenario) -> Participant:
+def participant_for(scenario: Scenario):
+    from give_drake.human_model import load_participants
+
     participants = load_participants(DIAGRAMS_DIR / scenario.human.participants_file)
     if scenario.human.participant not in participants:
         raise ScenarioError(f"field 'human.participant': unknown participant "
@@ -184,7 +192,10 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     add_give_models_package(parser)
     robot = _add_robot(plant, parser, gains or PdGains())
     _add_table_and_fruits(plant, parser, scenario)
-    human = add_human(plant, parser, participant_for(scenario)) if include_human else None
+    human = None
+    if include_human:
+        from give_drake.human_model import add_human
+        human = add_human(plant, parser, participant_for(scenario))
     plant.Finalize()
     _filter_robot_self_collisions(plant, scene_graph, robot)
 
