@@ -232,7 +232,8 @@ def _base_links() -> list[str]:
         kind = "prismatic" if joint in BASE_TRANSLATION_JOINTS else "revolute"
         parts.append(f'<link name="{link}">{_pose((0, 0, 0))}{token}</link>')
         parts.append(f'<joint name="{joint}" type="{kind}"><parent>{parent}</parent>'
-                     f"<child>{link}</child><axis><xyz>{axis}</xyz>{_NO_SDF_ACTUATOR}</axis></joint>")
+                     f"<child>{link}</child><axis><xyz>{axis}</xyz>{_NO_SDF_ACTUATOR}</axis>"
+                     "</joint>")
         parent = link
     parts.append(f'<joint name="base_roll" type="revolute"><parent>{parent}</parent>'
                  f"<child>forearm</child><axis><xyz>1 0 0</xyz>{_NO_SDF_ACTUATOR}</axis></joint>")
