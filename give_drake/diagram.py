@@ -88,7 +88,8 @@ def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = N
         builder.ExportOutput(actor.GetOutputPort(port), f"human_{port}")
     sinks = {}
     for port, (period, sink) in (recorders or {}).items():
-        recorder = builder.AddNamedSystem(f"{port}_recorder", ImageRecorder(period, sink))
+        recorder = builder.AddNamedSystem(f"{port}_recorder", ImageRecorder(
+            period, sink, offset=scenario.time_step))  # read after the first render
         builder.Connect(station.GetOutputPort(port), recorder.GetInputPort("rgb_image"))
         sinks[port] = sink
     diagram = builder.Build()

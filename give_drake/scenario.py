@@ -20,6 +20,8 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from give_drake.human_actor import HumanActorConfig
+
 FRUITS = ("peach", "mango", "carrot")
 # Height of each fruit's centre above the table when resting (m): peach sphere
 # r 3.5 cm, mango ellipsoid 10 x 7 x 7 cm lying flat, carrot capsule r 1.5 cm.
@@ -66,6 +68,7 @@ class CameraConfig:
     near: float = 0.05
     far: float = 5.0
     enabled: bool = True
+    label_image: bool = False            # render the label image too (tests, datasets)
 
 
 def _default_locations() -> dict[str, list[float]]:
@@ -86,10 +89,11 @@ class Scenario:
     objects: list[ObjectPlacement] = dc.field(default_factory=_default_objects)
     target: str = "peach"
     human: HumanConfig = dc.field(default_factory=HumanConfig)
+    human_actor: HumanActorConfig = dc.field(default_factory=HumanActorConfig)
     head_camera: CameraConfig = dc.field(default_factory=CameraConfig)
     wrist_camera: CameraConfig = dc.field(
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
-    time_step: float = 0.002
+    time_step: float = 0.005
     duration: float = 20.0
     control_period: float = 0.01
 
@@ -193,6 +197,11 @@ def check_semantics(s: Scenario) -> None:
         cam = getattr(s, cam_name)
         if cam.width <= 0 or cam.height <= 0 or cam.rate_hz <= 0:
             raise ScenarioError(f"field '{cam_name}': width, height and rate_hz must be positive")
+    try:
+        s.human_actor.far_hand = s.human_actor.far_hand or s.human.far_hand
+        s.human_actor.validate()
+    except ValueError as e:
+        raise ScenarioError(f"field 'human_actor': {e}") from None
     for field in ("pointing_hand_position", "handover_palm_position"):
         if len(getattr(s.human, field)) != 3:
             raise ScenarioError(f"field 'human.{field}' must be [x, y, z]")

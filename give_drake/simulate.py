@@ -115,7 +115,7 @@ def run_episode(scenario, out_dir: Path, live_meshcat: bool = False) -> dict:
         "sim_time_s": simulator.get_context().get_time(),
         "wall_time_s": wall,
         "real_time_factor": scenario.duration / wall if wall > 0 else None,
-        "human_phases": give.human_actor.phase_log(),
+        "human_phases": give.human_actor.phase_log(simulator.get_context()),
         "head_video": {"file": "head.mp4", "frames": give.video.frames,
                        "keyframes": give.video.keyframes} if give.video else None,
     }

@@ -171,7 +171,7 @@ def _add_cameras(builder, plant, scenario: Scenario, robot):
         sensor = make_camera(cfg, plant.GetBodyFrameIdOrThrow(body.index()))
         discrete = builder.AddNamedSystem(
             f"{name}_camera", RgbdSensorDiscrete(sensor, 1.0 / cfg.rate_hz,
-                                                 render_label_image=(name == "head")))
+                                                 render_label_image=cfg.label_image))
         cameras[name] = discrete
     return cameras
 
@@ -222,7 +222,8 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     if "head" in cameras:
         builder.ExportOutput(cameras["head"].color_image_output_port(), "head_rgb")
         builder.ExportOutput(cameras["head"].depth_image_32F_output_port(), "head_depth")
-        builder.ExportOutput(cameras["head"].label_image_output_port(), "head_label")
+        if scenario.head_camera.label_image:
+            builder.ExportOutput(cameras["head"].label_image_output_port(), "head_label")
     if "wrist" in cameras:
         builder.ExportOutput(cameras["wrist"].color_image_output_port(), "wrist_rgb")
     station = builder.Build()

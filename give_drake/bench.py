@@ -1,0 +1,154 @@
+"""Benchmarks: ``python -m give_drake.bench [--only station,planning,...] [--out DIR]``.
+
+Each section measures one part on this machine (one process, so one core for
+the simulation) and prints a Markdown table; ``--out`` writes ``bench.json``
+and ``bench.md`` into DIR (default ``runs/bench-<timestamp>``).  The numbers in
+BENCHMARKS.md come from this command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from give_drake.paths import DEFAULT_SCENARIO, REPO_ROOT
+
+
+def bench_station(duration: float = 20.0) -> dict:
+    """Wall time and real-time factor of an episode with both cameras at 10 Hz,
+    and the time per rendered frame (head RGB+depth+label, wrist RGB)."""
+    from pydrake.systems.analysis import Simulator
+
+    from give_drake.diagram import MakeGiveDiagram
+    from give_drake.scenario import load_scenario
+
+    scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
+    give = MakeGiveDiagram(scenario)
+    simulator = Simulator(give.diagram)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+
+    no_cam = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
+    no_cam.head_camera.enabled = no_cam.wrist_camera.enabled = False
+    give_nc = MakeGiveDiagram(no_cam)
+    sim_nc = Simulator(give_nc.diagram)
+    sim_nc.Initialize()
+    start = time.perf_counter()
+    sim_nc.AdvanceTo(duration)
+    wall_physics = time.perf_counter() - start
+
+    frame_times = _render_times(give)
+    return {
+        "episode_duration_s": duration,
+        "wall_time_s": wall,
+        "real_time_factor": duration / wall,
+        "physics_only_wall_s": wall_physics,
+        "physics_only_real_time_factor": duration / wall_physics,
+        **frame_times,
+    }
+
+
+def _render_times(give, repeats: int = 20) -> dict:
+    """Median time to render one image from each camera (the sensor inside
+    RgbdSensorDiscrete renders; the discrete wrapper only holds the result)."""
+    context = give.diagram.CreateDefaultContext()
+    plant_context = give.plant.GetMyContextFromRoot(context)
+    robot = give.plant.GetModelInstanceByName("r1_lite")
+    q0 = give.plant.GetPositions(plant_context, robot)
+    out = {}
+    for camera_name, kinds in (("head_camera", ("color", "depth", "label")),
+                               ("wrist_camera", ("color",))):
+        sensor = give.station.GetSubsystemByName(camera_name).sensor()
+        sensor_context = sensor.GetMyContextFromRoot(context)
+        for kind in kinds:
+            port = {"color": sensor.color_image_output_port(),
+                    "depth": sensor.depth_image_32F_output_port(),
+                    "label": sensor.label_image_output_port()}[kind]
+            samples = []
+            for k in range(repeats):
+                # Move the arm a little so the render cache is invalidated.
+                give.plant.SetPositions(plant_context, robot, q0 + 1e-4 * (k % 2))
+                start = time.perf_counter()
+                port.Eval(sensor_context)
+                samples.append(time.perf_counter() - start)
+            out[f"{camera_name}_{kind}_ms"] = 1e3 * float(np.median(samples))
+    return out
+
+
+SECTIONS = {"station": bench_station}
+
+
+def _optional_sections() -> dict:
+    """Benchmarks that live beside the parts they measure."""
+    found = {}
+    for name, module, func in (("ik_smoother", "planning.bench_trajectory", "run_all"),
+                               ("safety", "planning.bench_safety", "run_all"),
+                               ("prompt", "give_drake.bench_prompt", "run_all")):
+        try:
+            mod = __import__(module, fromlist=[func])
+            found[name] = getattr(mod, func)
+        except (ImportError, AttributeError):
+            continue
+    return found
+
+
+def machine() -> dict:
+    import os
+    return {"date": time.strftime("%Y-%m-%d"), "python": platform.python_version(),
+            "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "platform": platform.platform()}
+
+
+def to_markdown(results: dict) -> str:
+    lines = [f"Machine: {results['machine']}", ""]
+    for section, values in results["sections"].items():
+        lines += [f"## {section}", "", "| metric | value |", "| --- | --- |"]
+        for key, value in _flatten(values):
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+            lines.append(f"| {key} | {shown} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _flatten(values: dict, prefix: str = ""):
+    for key, value in values.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def main(argv=None) -> int:
+    sections = dict(SECTIONS, **_optional_sections())
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", default=",".join(sections),
+                        help=f"comma-separated sections (default: all of {', '.join(sections)})")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    chosen = [s.strip() for s in args.only.split(",") if s.strip()]
+    unknown = [s for s in chosen if s not in sections]
+    if unknown:
+        parser.error(f"unknown section(s): {', '.join(unknown)}")
+    results = {"machine": machine(), "sections": {}}
+    for name in chosen:
+        print(f"running {name} ...", flush=True)
+        results["sections"][name] = sections[name]()
+    out = args.out or REPO_ROOT / "runs" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").write_text(json.dumps(results, indent=2, default=float))
+    markdown = to_markdown(results)
+    (out / "bench.md").write_text(markdown)
+    print(markdown)
+    print(f"results written to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
