@@ -18,14 +18,17 @@ acceleration.  The update at t_n reads the chunk input; if it differs from the
 chunk being executed (timing or waypoints, ``ActionChunk.same_as``) the chunk is
 planned (IK) and the stream continues from the current streamed (q, v, a).  It
 then advances one period, so the command held during (t_n, t_{n+1}] is the
-stream's state for t_{n+1}.  Outputs depend on state only (no direct
+stream's state for t_{n+1} (what a Context at time t shows is the stream at t).  Outputs depend on state only (no direct
 feedthrough).
 
 State (the Context is the truth): discrete ``command`` [q, v, a] (18),
-``gripper`` (1), ``meta`` [initialised, tick seconds, stream time] (3), and an
-abstract ``ChunkPlan``.  The system's single ChunkSmoother only caches the
-Ruckig trajectory; ``ChunkSmoother.sync`` rebuilds it whenever the Context
-holds a state other than the one it produced last.
+``gripper`` (1), ``meta`` [initialised, tick seconds, stream time] (3),
+``segment`` (21, ``Segment.to_vector``: the current Ruckig segment's start time,
+target index, relaxation and start q, v, a), and an abstract ``ChunkPlan``
+(immutable, so Context copies share it).  The system's one ChunkSmoother only
+caches the Ruckig trajectory of the last segment it computed and recomputes it
+when a Context holds another, so several Contexts give the same streams as
+each alone.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ class ChunkSmootherSystem(LeafSystem):
         self._command = self.DeclareDiscreteState(3 * n)
         self._gripper = self.DeclareDiscreteState(1)
         self._meta = self.DeclareDiscreteState(3)
+        self._segment = self.DeclareDiscreteState(3 + 3 * n)
         self._plan = self.DeclareAbstractState(
             AbstractValue.Make(self._smoother.hold_plan(0.0, self.config.initial_gripper_width)))
         self.DeclareStateOutputPort("arm_command", self._command)
@@ -78,35 +82,44 @@ class ChunkSmootherSystem(LeafSystem):
     def _initialize(self, context, state) -> None:
         q, v = self._measured(context)
         self._smoother.reset(q, v, None, context.get_time(), self.config.initial_gripper_width)
-        self._store(state, self._smoother, tick_seconds=0.0)
+        self._store(state, tick_seconds=0.0, new_segment=True)
 
     def _tick(self, context, state) -> None:
         started = wallclock.perf_counter()
-        meta = context.get_discrete_state(self._meta).get_value()
         smoother = self._smoother
+        meta = context.get_discrete_state(self._meta).get_value()
         if meta[0] < 0.5:
             q, v = self._measured(context)
             smoother.reset(q, v, None, context.get_time(), self.config.initial_gripper_width)
         else:
-            command = context.get_discrete_state(self._command).get_value()
             n = self._dof
-            plan = context.get_abstract_state(self._plan).get_value()
-            smoother.sync(plan, SmootherState(float(meta[2]), command[:n], command[n:2 * n],
-                                              command[2 * n:]))
+            command = context.get_discrete_state(self._command).get_value()
+            smoother.sync(context.get_abstract_state(self._plan).get_value(),
+                          context.get_discrete_state(self._segment).get_value(),
+                          SmootherState(float(meta[2]), command[:n].copy(), command[n:2 * n].copy(),
+                                        command[2 * n:].copy()))
+        segment = smoother.segment
         chunk = self._chunk(context)
-        if self._is_new(chunk, smoother.plan):
+        plan = smoother.plan
+        if self._is_new(chunk, plan):
             s = smoother.state
-            plan = smoother.plan_or_hold(chunk, s.q, smoother.gripper_command(), s.time)
-            smoother.sync(plan, s)
+            smoother.start_segment(smoother.plan_or_hold(chunk, s.q, smoother.gripper_command(),
+                                                         s.time, plan.chunk_id + 1), s)
         smoother.step()
-        self._store(state, smoother, wallclock.perf_counter() - started)
+        self._store(state, wallclock.perf_counter() - started,
+                    new_segment=smoother.segment is not segment or meta[0] < 0.5)
 
-    def _store(self, state, smoother: ChunkSmoother, tick_seconds: float) -> None:
+    def _store(self, state, tick_seconds: float, new_segment: bool) -> None:
+        """Write the stream; the update's ``state`` starts as a copy of the Context's
+        state, so the segment and plan are written only when they changed."""
+        smoother = self._smoother
         s = smoother.state
         state.get_mutable_discrete_state(self._command).set_value(np.concatenate((s.q, s.v, s.a)))
         state.get_mutable_discrete_state(self._gripper).set_value([smoother.gripper_command()])
         state.get_mutable_discrete_state(self._meta).set_value([1.0, tick_seconds, s.time])
-        state.get_mutable_abstract_state(self._plan).set_value(smoother.plan)
+        if new_segment:
+            state.get_mutable_discrete_state(self._segment).set_value(smoother.segment.to_vector())
+            state.get_mutable_abstract_state(self._plan).set_value(smoother.plan)
 
     def _measured(self, context) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(self._state_port.Eval(context), dtype=float)

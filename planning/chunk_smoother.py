@@ -22,33 +22,36 @@ Planning a chunk (``plan_chunk``, once per chunk):
 Streaming (``step``, every control period dt): a sequence of Ruckig segments.
 At time t the active target is the first kept waypoint due at or after
 t + ``lookahead`` (the last one once all are closer).  Whenever the active
-target changes -- or a new chunk arrives -- Ruckig is re-planned from the
-current streamed (q, v, a) to that waypoint's (q_i, v_i, a_i) with
-``minimum_duration = t_i - t``, so it arrives on time when the limits allow and
-as soon as possible otherwise.  Between re-plans each tick only samples the
-current Ruckig trajectory.  Since every segment starts from the streamed state,
-position, velocity and acceleration are continuous across waypoints and chunk
-switches, and |v| <= v_max, |a| <= a_max, |jerk| <= j_max throughout (Ruckig
-free: per-DoF kinematic limits, no position limits; IK keeps the targets inside
-the joint limits, and the safety filter downstream guards the rest).
+target changes -- or a new chunk arrives -- a new segment starts: Ruckig plans
+(``Ruckig.calculate``) from the current streamed (q, v, a) to that waypoint's
+(q_i, v_i, a_i) with ``minimum_duration = t_i - t``, so it arrives on time when
+the limits allow and as soon as possible otherwise.  Each tick samples the
+segment's trajectory at the new time (``Trajectory.at_time``).  Since every
+segment starts from the streamed state, position, velocity and acceleration are
+continuous across waypoints and chunk switches, and |v| <= v_max,
+|a| <= a_max, |jerk| <= j_max throughout (Ruckig free: per-DoF kinematic
+limits, no position limits; IK keeps the targets inside the joint limits, and
+the safety filter downstream guards the rest).
 
-A hold (empty chunk, or no reachable waypoint) switches Ruckig to the velocity
-interface with target velocity and acceleration zero: a jerk-limited stop.
-If Ruckig rejects a target (it should not after the clipping) the segment is
-retried with zero target acceleration, then without the minimum duration,
-then as a hold; the fallback is reported, the stream never carries NaN.
+A hold (empty chunk, or no reachable waypoint) plans with Ruckig's velocity
+interface to velocity and acceleration zero: a jerk-limited stop.  If Ruckig
+rejects a target (it should not after the clipping) the segment is retried with
+zero target acceleration, then without the minimum duration, then as a hold;
+the fallback is counted and reported, the stream never carries NaN.
 
 The gripper width command is the chunk's widths interpolated linearly in time
 (held at its last value by a hold plan).
 
-State: ``SmootherState`` (time, q, v, a) and the current ``ChunkPlan`` fully
-determine the stream.  ``sync`` lets an owner that keeps these itself (the
-Drake LeafSystem keeps them in its Context) drive the smoother; the Ruckig
-object is then only a cache that is rebuilt whenever the given state is not
-the one it produced last.
+State.  The stream is a pure function of the ``ChunkPlan``, the ``Segment``
+(start time, target index, relaxation level, start (q, v, a)) and the time:
+the segment is re-planned from exactly these, so an owner that keeps them
+itself (the Drake LeafSystem keeps them in its Context) drives the smoother
+through ``sync``; the Ruckig trajectory is only a cache, recomputed when the
+given segment is not the one it was computed for.  (Ruckig's ``update`` /
+``pass_to_input`` loop is not used because it keeps its own clock and
+trajectory, which a Context cannot hold.)
 """
 
-from __future__ import annotations
 
 import atexit
 import weakref
@@ -56,7 +59,7 @@ from bisect import bisect_left
 from dataclasses import dataclass, field
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from planning.action_chunk import GRIPPER_MAX_WIDTH, ActionChunk
 from planning.ik import IkConfig, IkSolver
@@ -64,7 +67,6 @@ from planning.robot_model import ArmModel
 
 TARGET_VELOCITY_FRACTION = 0.95
 TARGET_ACCELERATION_FRACTION = 0.9
-SAME_TIME = 1e-9            # s: clocks closer than this are the same tick
 _OK_RESULTS = (Result.Working, Result.Finished)
 
 
@@ -86,6 +88,32 @@ class SmootherState:
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+
+
+HOLD = -1                    # Segment.index of a hold
+RELAXATIONS = ("none", "zero target acceleration", "no minimum duration", "hold")
+
+
+@dataclass
+class Segment:
+    """One Ruckig trajectory: started at ``start_time`` from (q, v, a) toward plan
+    waypoint ``index`` (HOLD: stop), with the target relaxed to level ``relaxation``."""
+
+    start_time: float
+    index: int
+    relaxation: int
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+    def to_vector(self) -> np.ndarray:
+        return np.concatenate(([self.start_time, self.index, self.relaxation], self.q, self.v, self.a))
+
+    @classmethod
+    def from_vector(cls, x: np.ndarray) -> "Segment":
+        n = (len(x) - 3) // 3
+        return cls(float(x[0]), int(round(x[1])), int(round(x[2])), np.array(x[3:3 + n]),
+                   np.array(x[3 + n:3 + 2 * n]), np.array(x[3 + 2 * n:]))
 
 
 class ChunkPlan:
@@ -144,18 +172,17 @@ class ChunkSmoother:
         self._dt = float(c.control_period)
         self._otg = Ruckig(self.dof, self._dt)
         self._inp = InputParameter(self.dof)
-        self._out = OutputParameter(self.dof)
+        self._trajectory = Trajectory(self.dof)
         self._inp.max_velocity = self.v_max.tolist()
         self._inp.max_acceleration = self.a_max.tolist()
         self._inp.max_jerk = self.j_max.tolist()
         self._zeros = [0.0] * self.dof
         self._plan: ChunkPlan | None = None
         self._state: SmootherState | None = None
-        self._active = None            # index of the targeted waypoint, -1 for hold, None: re-plan
-        self._chunks = 0
-        self.fallbacks = 0             # Ruckig targets that had to be relaxed
+        self._segment: Segment | None = None
+        self._cached: tuple | None = None     # (plan, segment, its vector) of self._trajectory
+        self.fallbacks = 0                    # segments whose target had to be relaxed
         self.last_fallback = ""
-        self._error = ""
         _LIVE_SMOOTHERS.add(self)
 
     def _limit(self, name: str, values: list[float], default: np.ndarray) -> np.ndarray:
@@ -180,14 +207,18 @@ class ChunkSmoother:
     def plan(self) -> ChunkPlan | None:
         return self._plan
 
+    @property
+    def segment(self) -> Segment | None:
+        return self._segment
+
     def reset(self, q, v=None, a=None, time: float = 0.0, gripper: float | None = None) -> None:
         """Start streaming from (q, v, a) at ``time``, holding."""
         state = self._make_state(time, q, v, a)
         width = self.config.initial_gripper_width if gripper is None else float(gripper)
-        self._set(self.hold_plan(state.time, width), state)
+        self._start(self.hold_plan(state.time, width), state)
 
-    def hold_plan(self, time: float, gripper: float) -> ChunkPlan:
-        return ChunkPlan(self._next_id(), (), np.zeros((0, self.dof)), np.zeros((0, self.dof)),
+    def hold_plan(self, time: float, gripper: float, chunk_id: int = 0) -> ChunkPlan:
+        return ChunkPlan(chunk_id, (), np.zeros((0, self.dof)), np.zeros((0, self.dof)),
                          np.zeros((0, self.dof)), [time], [gripper])
 
     def gripper_command(self) -> float:
@@ -205,17 +236,19 @@ class ChunkSmoother:
         else:
             self._require_state()
             state = self._state
-        plan = self.plan_chunk(chunk, state.q, self._plan.gripper_at(state.time)
-                               if self._plan is not None else self.config.initial_gripper_width,
-                               state.time)
-        self._set(plan, state)
+        previous = self._plan
+        gripper = (previous.gripper_at(state.time) if previous is not None
+                   else self.config.initial_gripper_width)
+        plan = self.plan_chunk(chunk, state.q, gripper, state.time,
+                               previous.chunk_id + 1 if previous is not None else 1)
+        self._start(plan, state)
         return plan
 
     def plan_chunk(self, chunk: ActionChunk | None, q_start: np.ndarray, gripper_now: float,
-                   time: float) -> ChunkPlan:
+                   time: float, chunk_id: int = 0) -> ChunkPlan:
         """IK and joint targets of a chunk (pure: the stream is not touched)."""
         if chunk is None or chunk.is_empty:
-            return self.hold_plan(time, gripper_now)
+            return self.hold_plan(time, gripper_now, chunk_id)
         chunk.validate()
         ik = self.ik.solve_chunk(chunk.tcp_positions, chunk.tcp_rotations, q_start,
                                  self.config.max_joint_step)
@@ -224,23 +257,23 @@ class ChunkSmoother:
         gripper = np.clip(np.asarray(chunk.gripper, dtype=float), 0.0, GRIPPER_MAX_WIDTH)
         keep = np.flatnonzero(ik.success)
         if keep.size == 0:
-            hold = self.hold_plan(time, gripper_now)
-            return ChunkPlan(hold.chunk_id, (), hold.q, hold.v, hold.a, times, gripper,
+            empty = np.zeros((0, self.dof))
+            return ChunkPlan(chunk_id, (), empty, empty, empty, times, gripper,
                              ik.failures, reasons, 0.0, chunk)
         t, q = times[keep], ik.q[keep]
         v, a = self._finite_difference_targets(t, q)
         ratio = (float(np.max(np.abs(np.diff(q, axis=0)) / (np.diff(t)[:, None] * self.v_max)))
                  if keep.size > 1 else 0.0)
-        return ChunkPlan(self._next_id(), t, q, v, a, times, gripper, ik.failures, reasons, ratio, chunk)
+        return ChunkPlan(chunk_id, t, q, v, a, times, gripper, ik.failures, reasons, ratio, chunk)
 
     def plan_or_hold(self, chunk: ActionChunk | None, q_start: np.ndarray, gripper_now: float,
-                     time: float) -> ChunkPlan:
+                     time: float, chunk_id: int = 0) -> ChunkPlan:
         """``plan_chunk``, but an invalid chunk gives a hold plan that names the problem."""
         try:
-            return self.plan_chunk(chunk, q_start, gripper_now, time)
+            return self.plan_chunk(chunk, q_start, gripper_now, time, chunk_id)
         except ValueError as error:
-            hold = self.hold_plan(time, gripper_now)
-            return ChunkPlan(hold.chunk_id, (), hold.q, hold.v, hold.a, [time], [gripper_now],
+            empty = np.zeros((0, self.dof))
+            return ChunkPlan(chunk_id, (), empty, empty, empty, [time], [gripper_now],
                              0, (f"invalid chunk, holding: {error}",), 0.0, chunk)
 
     def _finite_difference_targets(self, t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -266,94 +299,111 @@ class ChunkSmoother:
         a = np.sign(g) * np.sqrt(np.abs(g))
         return v, np.clip(a, -a_lim, a_lim)
 
-    def sync(self, plan: ChunkPlan, state: SmootherState) -> None:
-        """Adopt (plan, state) kept by the owner; no-op if it is what step() left."""
-        s = self._state
-        if (plan is self._plan and s is not None and abs(state.time - s.time) < SAME_TIME
-                and np.array_equal(state.q, s.q) and np.array_equal(state.v, s.v)
-                and np.array_equal(state.a, s.a)):
-            return
-        self._set(plan, self._make_state(state.time, state.q, state.v, state.a))
-
     # ------------------------------------------------------------- streaming
+    def start_segment(self, plan: ChunkPlan, state: SmootherState) -> Segment:
+        """Adopt ``plan`` and start its segment at ``state`` (the target due then)."""
+        self._start(plan, self._make_state(state.time, state.q, state.v, state.a))
+        return self._segment
+
+    def sync(self, plan: ChunkPlan, segment: "Segment | np.ndarray", state: SmootherState) -> None:
+        """Adopt (plan, segment, state) kept by the owner (the segment may be given as
+        its ``to_vector``); the Ruckig trajectory is recomputed on the next step only
+        if it was computed for another (plan, segment)."""
+        cached = self._cached
+        if isinstance(segment, np.ndarray):
+            if cached is not None and cached[0] is plan and np.array_equal(cached[2], segment):
+                segment = cached[1]
+            else:
+                segment = Segment.from_vector(segment)
+        self._plan, self._segment = plan, segment
+        self._state = state
+
     def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance one control period; returns the streamed (q, v, a) at the new time."""
         self._require_state()
-        t = self._state.time
-        target = self._target_index(t)
-        if target != self._active:
-            self._retarget(target, t)
-        inp, out = self._inp, self._out
-        result = self._update()
+        state, segment = self._state, self._segment
+        if self._target_index(state.time) != segment.index:
+            segment = self._begin(state)
+        elif not self._is_cached(segment):
+            self._calculate(segment)
+        t = state.time + self._dt
+        q, v, a = self._trajectory.at_time(t - segment.start_time)
+        self._state = SmootherState(t, np.array(q), np.array(v), np.array(a))
+        return self._state.q, self._state.v, self._state.a
+
+    def _is_cached(self, segment: Segment) -> bool:
+        cached = self._cached
+        if cached is None or cached[0] is not self._plan:
+            return False
+        if cached[1] is segment:
+            return True
+        if np.array_equal(cached[2], segment.to_vector()):
+            self._cached = (self._plan, segment, cached[2])
+            return True
+        return False
+
+    def _start(self, plan: ChunkPlan, state: SmootherState) -> None:
+        self._plan = plan
+        self._state = state
+        self._begin(state)
+
+    def _begin(self, state: SmootherState) -> Segment:
+        """New segment from ``state`` toward the waypoint due; relax the target until
+        Ruckig accepts it (module docstring)."""
+        index = self._target_index(state.time)
+        first = 0 if index != HOLD else len(RELAXATIONS) - 1
+        for relaxation in range(first, len(RELAXATIONS)):
+            segment = Segment(state.time, index, relaxation, state.q.copy(), state.v.copy(),
+                              state.a.copy())
+            error = self._calculate(segment)
+            if error is None:
+                if relaxation and index != HOLD:
+                    self.fallbacks += 1
+                    self.last_fallback = (f"t={state.time:.3f}: Ruckig rejected the target "
+                                          f"({self._error}); used: {RELAXATIONS[relaxation]}")
+                self._segment = segment
+                return segment
+        raise RuntimeError(f"Ruckig cannot even stop from the state at t={state.time:.3f}: "
+                           f"{self._error} (q={state.q}, v={state.v}, a={state.a})")
+
+    def _calculate(self, segment: Segment) -> str | None:
+        """Ruckig trajectory of ``segment`` into the cache; the error text on failure."""
+        inp, plan = self._inp, self._plan
+        inp.current_position = segment.q.tolist()
+        inp.current_velocity = segment.v.tolist()
+        inp.current_acceleration = segment.a.tolist()
+        if segment.index == HOLD or RELAXATIONS[segment.relaxation] == "hold":
+            inp.control_interface = ControlInterface.Velocity
+            inp.target_velocity = self._zeros
+            inp.target_acceleration = self._zeros
+            inp.minimum_duration = None
+        else:
+            k = segment.index
+            inp.control_interface = ControlInterface.Position
+            inp.target_position = plan.q[k]
+            inp.target_velocity = plan.v[k]
+            inp.target_acceleration = plan.a[k] if segment.relaxation < 1 else self._zeros
+            remaining = plan.times[k] - segment.start_time
+            inp.minimum_duration = remaining if segment.relaxation < 2 and remaining > self._dt else None
+        self._cached = None
+        try:
+            result = self._otg.calculate(inp, self._trajectory)
+        except RuckigError as error:        # the binding raises on invalid input
+            self._error = str(error).strip()
+            return self._error
         if result not in _OK_RESULTS:
-            self._recover(result, t)
-        out.pass_to_input(inp)
-        q = np.array(out.new_position)
-        v = np.array(out.new_velocity)
-        a = np.array(out.new_acceleration)
-        self._state = SmootherState(t + self._dt, q, v, a)
-        return q, v, a
+            self._error = result.name
+            return self._error
+        self._cached = (plan, segment, segment.to_vector())
+        return None
 
     def _target_index(self, t: float) -> int:
         times = self._plan.times
         if not times:
-            return -1
+            return HOLD
         return min(bisect_left(times, t + self.config.lookahead - 1e-9), len(times) - 1)
 
-    def _retarget(self, k: int, t: float) -> None:
-        inp, plan = self._inp, self._plan
-        self._active = k
-        if k < 0:
-            self._set_hold_target()
-            return
-        inp.control_interface = ControlInterface.Position
-        inp.target_position = plan.q[k]
-        inp.target_velocity = plan.v[k]
-        inp.target_acceleration = plan.a[k]
-        remaining = plan.times[k] - t
-        inp.minimum_duration = remaining if remaining > self._dt else None
-
-    def _set_hold_target(self) -> None:
-        inp = self._inp
-        inp.control_interface = ControlInterface.Velocity
-        inp.target_velocity = self._zeros
-        inp.target_acceleration = self._zeros
-        inp.minimum_duration = None
-
-    def _recover(self, result: Result, t: float) -> None:
-        """Relax the target step by step until Ruckig accepts it (module docstring)."""
-        inp, out = self._inp, self._out
-        relaxations = (("zero target acceleration", lambda: setattr(inp, "target_acceleration", self._zeros)),
-                       ("no minimum duration", lambda: setattr(inp, "minimum_duration", None)),
-                       ("hold", self._set_hold_target))
-        for name, relax in relaxations:
-            relax()
-            retry = self._update()
-            if retry in _OK_RESULTS:
-                self.fallbacks += 1
-                self.last_fallback = f"t={t:.3f}: Ruckig {self._error} -> {name}"
-                return
-        raise RuntimeError(f"Ruckig cannot even stop from the current state at t={t:.3f} "
-                           f"({self._error}); state q={list(inp.current_position)}")
-
-    def _update(self):
-        """Ruckig update; its Python binding raises on invalid input, we return the code."""
-        try:
-            return self._otg.update(self._inp, self._out)
-        except RuckigError as error:
-            self._error = str(error).strip()
-            return Result.ErrorInvalidInput
-
     # --------------------------------------------------------------- helpers
-    def _set(self, plan: ChunkPlan, state: SmootherState) -> None:
-        self._plan = plan
-        self._state = state
-        inp = self._inp
-        inp.current_position = state.q.tolist()
-        inp.current_velocity = state.v.tolist()
-        inp.current_acceleration = state.a.tolist()
-        self._active = None
-
     def _make_state(self, time, q, v, a) -> SmootherState:
         q = np.array(q, dtype=float).reshape(-1)
         v = np.zeros(self.dof) if v is None else np.array(v, dtype=float).reshape(-1)
@@ -369,10 +419,6 @@ class ChunkSmoother:
         if self._state is None:
             raise RuntimeError("ChunkSmoother has no state yet: call reset(q) or pass current_state")
 
-    def _next_id(self) -> int:
-        self._chunks += 1
-        return self._chunks
-
 
 # A smoother owned by a Drake system sits in a reference cycle through C++ that
 # Python never collects; drop its Ruckig objects at exit so nanobind does not
@@ -383,4 +429,4 @@ _LIVE_SMOOTHERS: "weakref.WeakSet[ChunkSmoother]" = weakref.WeakSet()
 @atexit.register
 def _release_ruckig() -> None:
     for smoother in list(_LIVE_SMOOTHERS):
-        smoother._otg = smoother._inp = smoother._out = None
+        smoother._otg = smoother._inp = smoother._trajectory = None

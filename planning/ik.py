@@ -26,7 +26,6 @@ configuration found, never NaN.  Warm-started from a nearby configuration
 (consecutive waypoints of a chunk) it takes 2-4 iterations.
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass
 from math import sqrt
