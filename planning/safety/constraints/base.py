@@ -1,0 +1,105 @@
+"""The common interface of the filter's constraints.
+
+The QP's decision vector is x = [v (6 joint velocities for the next step), sigma]
+where sigma >= 0 is the one slack variable (used only by SpeedSeparation).
+Every constraint contributes a FIXED number of rows ``lo <= A x <= hi`` to one
+QP -- rows it does not need this step are returned free (A = 0, +-inf) -- so
+the QP's sparsity pattern never changes and OSQP can be warm-started.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planning.robot_model import ArmLimits
+from planning.safety.inputs import HumanPoints, PalmState
+from planning.safety.palm_funnel import ReleaseFunnel
+from planning.safety.spheres import SphereState
+
+NV = 6
+NX = NV + 1          # joint velocities + the slack
+SLACK = NV           # column of the slack
+
+
+@dataclass
+class StepState:
+    """The robot side of one control step."""
+
+    q: np.ndarray                 # (6,) the filter's own command position
+    v_prev: np.ndarray            # (6,) the velocity commanded last step
+    dt: float
+    limits: ArmLimits
+    spheres: SphereState
+    sphere_groups: np.ndarray     # (M,) group names
+
+
+@dataclass
+class StepContext:
+    """The world side of one control step (already validated, finite)."""
+
+    human: HumanPoints
+    human_velocities: np.ndarray           # (N, 3)
+    palm: PalmState
+    delivering: bool = False
+    holding: bool = False
+    funnel: ReleaseFunnel | None = None    # over a valid palm (open or not)
+    exempt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))   # (M,) spheres exempt from human clearance
+    sphere_active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (M,) False for the fruit when nothing is held
+    recover: bool = True                   # False: violated barriers only must not get worse
+    cache: dict = field(default_factory=dict)   # per-step values shared between constraints
+
+    @property
+    def human_present(self) -> bool:
+        return bool(self.human.valid and len(self.human.points) > 0)
+
+
+class Constraint:
+    """Base class: ``name``, ``num_rows`` and ``rows(state, context) -> (A, lo, hi)``.
+
+    ``relaxed`` (bool array over the rows) is set by barrier constraints when
+    a row had to be relaxed to what the acceleration limit can reach.
+    """
+
+    name = "constraint"
+
+    def __init__(self, num_rows: int):
+        self.num_rows = int(num_rows)
+        self.relaxed = np.zeros(self.num_rows, dtype=bool)
+
+    def rows(self, state: StepState, context: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def free_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All rows free (the starting point of every ``rows`` call)."""
+        self.relaxed = np.zeros(self.num_rows, dtype=bool)
+        return (np.zeros((self.num_rows, NX)), np.full(self.num_rows, -np.inf),
+                np.full(self.num_rows, np.inf))
+
+
+class JointBoxConstraint(Constraint):
+    """A constraint that is a per-joint velocity interval (identity rows)."""
+
+    def __init__(self):
+        super().__init__(NV)
+
+    def bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def rows(self, state, context):
+        lo, hi = self.bounds(state)
+        A = np.zeros((NV, NX))
+        A[:, :NV] = np.eye(NV)
+        return A, lo, hi
+
+
+def reachable_interval(state: StepState) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities reachable in one step under the acceleration limit."""
+    step = state.limits.a_max * state.dt
+    return state.v_prev - step, state.v_prev + step
+
+
+def widen_to_reachable(lo: np.ndarray, hi: np.ndarray, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+    """Widen [lo, hi] so it meets the reachable interval (the state already
+    violates the bound, e.g. after a re-sync): the arm then brakes hardest."""
+    reach_lo, reach_hi = reachable_interval(state)
+    return np.minimum(lo, reach_hi), np.maximum(hi, reach_lo)

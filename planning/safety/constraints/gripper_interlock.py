@@ -1,0 +1,53 @@
+"""Gripper interlock: a rule on the gripper command, not a QP row.
+
+While an object is held, the gripper may open beyond its last commanded
+width (a release) only when the held object's point (the TCP) is inside the
+release funnel over a valid, open palm; otherwise the last command is kept,
+so the grip force stays.  Opening an empty gripper is always allowed.
+
+Holding: the robot is delivering, or the gripper is squeezing, i.e. the last
+command is below the measured width by ``squeeze_tolerance`` while the
+measured width is at least ``hold_width_min`` (an empty gripper closes fully).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.safety.inputs import PalmState
+from planning.safety.palm_funnel import ReleaseFunnel
+
+
+@dataclass
+class GripperInterlockConfig:
+    enabled: bool = True
+    max_width: float = 0.10          # m, full opening
+    open_tolerance: float = 0.002    # m of opening ignored (noise)
+    hold_width_min: float = 0.01     # m
+    squeeze_tolerance: float = 0.003 # m
+
+
+def is_holding(last_command: float, measured: float, delivering: bool,
+               config: GripperInterlockConfig) -> bool:
+    squeezing = measured >= config.hold_width_min and last_command <= measured - config.squeeze_tolerance
+    return bool(delivering or squeezing)
+
+
+def in_release_zone(tcp: np.ndarray, palm: PalmState, funnel: ReleaseFunnel | None) -> bool:
+    return bool(funnel is not None and palm.valid and palm.is_open and funnel.contains(tcp))
+
+
+class GripperInterlock:
+    name = "gripper_interlock"
+
+    def __init__(self, config: GripperInterlockConfig | None = None):
+        self.config = config or GripperInterlockConfig()
+
+    def apply(self, command: float, last_command: float, holding: bool,
+              release_allowed: bool) -> tuple[float, bool]:
+        """(width to send, blocked?) for a desired ``command`` width."""
+        command = float(np.clip(command, 0.0, self.config.max_width))
+        opening = command > last_command + self.config.open_tolerance
+        if self.config.enabled and holding and opening and not release_allowed:
+            return float(last_command), True
+        return command, False

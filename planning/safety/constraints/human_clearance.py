@@ -1,0 +1,119 @@
+"""Clearance between the robot's collision spheres and the human (a CBF).
+
+For robot sphere i (centre c_i, radius r_i, Jacobian J_i) and human point j
+(p_j, radius rho_j, velocity u_j):
+
+    d_ij = ||c_i - p_j|| - r_i - rho_j,   n_ij = (c_i - p_j) / ||c_i - p_j||
+    d_ij_dot = n_ij^T (J_i v - u_j)
+
+and the barrier b = d_ij - d_min - margin is kept with the rule of
+``planning.safety.barrier``:  n_ij^T J_i v >= -alpha(b) + n_ij^T u_j.
+d is convex in c_i, so the linearised step never over-estimates the clearance.
+
+Rows: ``points_per_sphere`` rows per sphere, for its nearest human points,
+used only within ``activation_distance`` (set it so the largest sphere speed
+meets the braking cap there, so rows never switch on already binding).
+
+Release funnel: while the held fruit (the TCP) is inside the release funnel
+over an OPEN palm, the gripper and fruit spheres are exempt (they must come
+close to the palm).  The exemption is only safe if they cannot leave the
+funnel sideways near the hand, so two more rows then keep the fruit point
+above the funnel floor and inside its wall; it can leave through the top.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planning.safety.barrier import (BarrierConfig, barrier_rate_lower_bound,
+                                     relax_to_reachable)
+from planning.safety.constraints.base import NV, NX, Constraint, StepContext, StepState
+
+
+@dataclass
+class HumanClearanceConfig:
+    enabled: bool = True
+    d_min: float = 0.05                    # m between sphere and body surfaces
+    activation_distance: float = 0.40      # m, rows used below this distance
+    points_per_sphere: int = 2
+    exempt_in_release_funnel: bool = True
+    barrier: BarrierConfig = field(default_factory=BarrierConfig)
+
+
+@dataclass
+class HumanDistances:
+    """Surface distances (M, N) and unit normals (M, N, 3) from human to spheres."""
+
+    distances: np.ndarray
+    normals: np.ndarray
+
+
+def human_distances(state: StepState, context: StepContext) -> HumanDistances:
+    """Sphere-to-human distances, computed once per step and cached on the context."""
+    if "human_distances" not in context.cache:
+        s, h = state.spheres, context.human
+        diff = s.centres[:, None, :] - h.points[None, :, :]
+        centre_dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-9)
+        context.cache["human_distances"] = HumanDistances(
+            centre_dist - s.radii[:, None] - h.radii[None, :], diff / centre_dist[..., None])
+    return context.cache["human_distances"]
+
+
+def exempt_spheres(groups: np.ndarray, tcp: np.ndarray, context: StepContext,
+                   config: HumanClearanceConfig) -> np.ndarray:
+    """Mask of the gripper/fruit spheres exempt because the fruit is in the
+    release funnel over an open palm."""
+    funnel, palm = context.funnel, context.palm
+    inside = (config.exempt_in_release_funnel and funnel is not None and palm.valid
+              and palm.is_open and funnel.contains(tcp))
+    return np.isin(groups, ("gripper", "fruit")) & bool(inside)
+
+
+class HumanClearance(Constraint):
+    name = "human_clearance"
+
+    def __init__(self, num_spheres: int, config: HumanClearanceConfig | None = None):
+        self.config = config or HumanClearanceConfig()
+        if self.config.points_per_sphere < 1 or self.config.d_min < 0:
+            raise ValueError("HumanClearance: points_per_sphere must be >= 1 and d_min >= 0")
+        self.num_spheres = num_spheres
+        super().__init__(num_spheres * self.config.points_per_sphere + 2)
+
+    def rows(self, state: StepState, context: StepContext):
+        A, lo, hi = self.free_rows()
+        cfg = self.config
+        if context.human_present:
+            self._clearance_rows(state, context, A, lo)
+        if np.any(context.exempt) and context.funnel is not None:
+            self._funnel_rows(state, context, A, lo)
+        used = np.isfinite(lo)
+        lo[used], self.relaxed[used] = relax_to_reachable(
+            lo[used], A[used, :NV], state.v_prev, state.limits.a_max, state.dt)
+        return A, lo, hi
+
+    def _clearance_rows(self, state, context, A, lo):
+        cfg = self.config
+        hd = human_distances(state, context)
+        k = min(cfg.points_per_sphere, hd.distances.shape[1])
+        nearest = np.argsort(hd.distances, axis=1)[:, :k]                # (M, k)
+        sphere_idx = np.repeat(np.arange(self.num_spheres), k)
+        point_idx = nearest.reshape(-1)
+        d = hd.distances[sphere_idx, point_idx]
+        n = hd.normals[sphere_idx, point_idx]                             # (M k, 3)
+        use = ((d < cfg.activation_distance) & context.sphere_active[sphere_idx]
+               & ~context.exempt[sphere_idx])
+        rows = (sphere_idx * cfg.points_per_sphere + np.tile(np.arange(k), self.num_spheres))[use]
+        grad = np.einsum("ri,rij->rj", n[use], state.spheres.jacobians[sphere_idx[use]])
+        drift = np.einsum("ri,ri->r", n[use], context.human_velocities[point_idx[use]])
+        A[rows, :NV] = grad
+        lo[rows] = barrier_rate_lower_bound(d[use] - cfg.d_min - cfg.barrier.margin,
+                                            cfg.barrier, state.dt, context.recover) + drift
+
+    def _funnel_rows(self, state, context, A, lo):
+        tcp, jac = state.spheres.tcp_position, state.spheres.tcp_jacobian
+        for row, barrier in zip((self.num_rows - 2, self.num_rows - 1),
+                                (context.funnel.floor_barrier, context.funnel.wall_barrier)):
+            value, grad = barrier(tcp)
+            A[row, :NV] = grad @ jac
+            lo[row] = barrier_rate_lower_bound(value - self.config.barrier.margin,
+                                               self.config.barrier, state.dt, context.recover)

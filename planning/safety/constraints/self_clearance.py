@@ -1,0 +1,45 @@
+"""Simple self clearance: the gripper (and held fruit) keep clear of the
+chest and head boxes of ``torso_link3`` (the same boxes as the URDF's
+collision geometry, placed with the arm model's locked torso); CBF form, see
+``box_clearance``."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planning.robot_model import ArmModel
+from planning.safety.barrier import BarrierConfig
+from planning.safety.constraints.box_clearance import SphereBoxClearance
+from planning.safety.geometry import Box
+
+# (name, frame, centre in frame, size) -- from models/generate_r1_lite.py.
+BODY_BOXES = (
+    ("chest", "torso_link3", (0.0, 0.0, 0.22), (0.20, 0.46, 0.44)),
+    ("head", "torso_link3", (-0.04, 0.0, 0.60), (0.16, 0.20, 0.16)),
+)
+
+
+@dataclass
+class SelfClearanceConfig:
+    enabled: bool = True
+    margin: float = 0.02
+    groups: list[str] = field(default_factory=lambda: ["gripper", "fruit"])
+    barrier: BarrierConfig = field(default_factory=BarrierConfig)
+
+
+def body_boxes(arm: ArmModel) -> list[Box]:
+    """World boxes of the chest and head at the arm model's locked torso."""
+    boxes = []
+    for name, frame, centre, size in BODY_BOXES:
+        pose = arm.frame_pose(arm.q_home, frame)      # the torso does not move with the arm
+        boxes.append(Box(pose.act(np.array(centre)), pose.rotation.copy(), np.array(size) / 2))
+    return boxes
+
+
+class SelfClearance(SphereBoxClearance):
+    name = "self_clearance"
+
+    def __init__(self, arm: ArmModel, sphere_groups, config: SelfClearanceConfig | None = None):
+        self.config = config or SelfClearanceConfig()
+        super().__init__(body_boxes(arm), sphere_groups, self.config.groups,
+                         self.config.margin, self.config.barrier)

@@ -1,0 +1,98 @@
+"""Speed and separation monitoring (in the spirit of ISO/TS 15066).
+
+The TCP's linear speed is bounded by a function of the separation d, the
+smallest surface distance between a (non-exempt) robot sphere and the human:
+
+    v_max(d) = clip(v_min + k (d - d_stop), 0, v_cap)
+
+(no human: v_cap).  ||J_tcp v|| <= v_max is a second-order cone; it is
+replaced by the polytope |c_i^T J_tcp v| <= rho for unit directions c_i
+("axes": the 3 axes; "axes_diagonals": the axes and the 4 body diagonals),
+with rho = v_max / R where R is the polytope's circumradius for rho = 1, so
+the polytope lies inside the ball (conservative).
+
+This is the filter's one soft constraint: each row carries the slack
+sigma >= 0 (|c_i^T J_tcp v| <= rho + sigma), penalised heavily in the cost.
+When the human closes in faster than the arm can decelerate, the QP stays
+feasible and sigma reports the excess speed; contact is still prevented by
+the hard HumanClearance barrier.
+"""
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.safety.constraints.base import NV, SLACK, Constraint, StepContext, StepState
+from planning.safety.constraints.human_clearance import human_distances
+
+DIRECTION_SETS = {
+    "axes": np.eye(3),
+    "axes_diagonals": np.vstack([np.eye(3)] + [np.array(s) / np.sqrt(3)
+                                               for s in ([1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1])]),
+}
+
+
+@dataclass
+class SpeedSeparationConfig:
+    enabled: bool = True
+    v_min: float = 0.05              # m/s at d = d_stop
+    k: float = 1.0                   # 1/s, speed gained per metre of separation
+    d_stop: float = 0.10             # m
+    v_cap: float = 1.0               # m/s
+    directions: str = "axes_diagonals"
+    slack_weight: float = 1.0e2      # quadratic cost on sigma (larger slows OSQP down)
+    slack_linear_weight: float = 10.0
+
+
+def polytope_circumradius(directions: np.ndarray) -> float:
+    """Largest ||u|| over {u : |c_i^T u| <= 1} (vertices from plane triples)."""
+    planes = np.vstack([directions, -directions])
+    best = 0.0
+    for rows in itertools.combinations(range(len(planes)), 3):
+        M = planes[list(rows)]
+        if abs(np.linalg.det(M)) < 1e-9:
+            continue
+        u = np.linalg.solve(M, np.ones(3))
+        if np.all(planes @ u <= 1 + 1e-9):
+            best = max(best, float(np.linalg.norm(u)))
+    return best
+
+
+def speed_limit(d: float, config: SpeedSeparationConfig) -> float:
+    return float(np.clip(config.v_min + config.k * (d - config.d_stop), 0.0, config.v_cap))
+
+
+def separation(state: StepState, context: StepContext) -> float:
+    """Smallest surface distance between active, non-exempt spheres and the human."""
+    if not context.human_present:
+        return np.inf
+    hd = human_distances(state, context)
+    counted = context.sphere_active & ~context.exempt
+    return float(hd.distances[counted].min()) if np.any(counted) else np.inf
+
+
+class SpeedSeparation(Constraint):
+    name = "speed_separation"
+
+    def __init__(self, config: SpeedSeparationConfig | None = None):
+        self.config = config or SpeedSeparationConfig()
+        if self.config.directions not in DIRECTION_SETS:
+            raise ValueError(f"SpeedSeparation: directions must be one of {sorted(DIRECTION_SETS)}, "
+                             f"got {self.config.directions!r}")
+        self.directions = DIRECTION_SETS[self.config.directions]
+        self.scale = 1.0 / polytope_circumradius(self.directions)
+        super().__init__(2 * len(self.directions))
+        self.last_limit = self.config.v_cap
+        self.last_separation = np.inf
+
+    def rows(self, state: StepState, context: StepContext):
+        A, lo, hi = self.free_rows()
+        self.last_separation = separation(state, context)
+        self.last_limit = speed_limit(self.last_separation, self.config)
+        rho = self.last_limit * self.scale
+        g = self.directions @ state.spheres.tcp_jacobian          # (D, 6)
+        D = len(self.directions)
+        A[:D, :NV], A[:D, SLACK], hi[:D] = g, -1.0, rho
+        A[D:, :NV], A[D:, SLACK], lo[D:] = g, 1.0, -rho
+        return A, lo, hi

@@ -1,0 +1,342 @@
+"""The safety filter: one QP per control step between the smoother and the arm.
+
+Each step (period dt) it chooses the joint velocity v for the next step,
+
+    minimise  (v - v_ref)^T W (v - v_ref) + eps ||v - v_prev||^2 + w_s sigma^2 + c_s sigma
+    v_ref  =  v_cmd + a_cmd dt / 2 + clip(Kp (q_cmd - q), +-correction_max)
+
+subject to the rows of every enabled constraint (``planning.safety.constraints``),
+and integrates its OWN command state q+ = q + v dt (integrating from the
+measured state would let the PD tracking lag accumulate); it re-syncs to the
+measured state when that is more than ``resync_tolerance`` away.  The
+regulariser pulls towards the previous velocity, so it adds no bias in steady
+motion.
+
+Safe stop: if an input is NaN/inf (or the human is unknown and
+``stop_when_human_unknown``), or the QP is infeasible or unsolved, every joint
+decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
+then holds; the gripper keeps its last command; the reason is reported.  This
+respects the position limits because the braking-distance bound held before.
+
+The step is a function of (memory, inputs) -> (output, memory): ``FilterMemory``
+is everything carried between steps, so the Drake system can keep it in its
+state.  The OSQP warm start is a cache inside the filter.
+"""
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from planning.robot_model import ArmModel
+from planning.safety.constraints.above_palm import AbovePalm, AbovePalmConfig
+from planning.safety.constraints.base import NV, NX, SLACK, StepContext, StepState
+from planning.safety.constraints.gripper_interlock import (GripperInterlock, GripperInterlockConfig,
+                                                          in_release_zone, is_holding)
+from planning.safety.constraints.human_clearance import (HumanClearance, HumanClearanceConfig,
+                                                        exempt_spheres)
+from planning.safety.constraints.joint_acceleration_limit import (JointAccelerationLimit,
+                                                                 JointAccelerationLimitConfig)
+from planning.safety.constraints.joint_position_limit import JointPositionLimit, JointPositionLimitConfig
+from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
+from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
+from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
+from planning.safety.constraints.table_clearance import TableClearance, TableClearanceConfig
+from planning.safety.inputs import HumanPoints, PalmState
+from planning.safety.palm_funnel import PalmFunnelConfig, ReleaseFunnel
+from planning.safety.qp import OsqpConfig, SafetyQp
+from planning.safety.spheres import ARM_SPHERES, RobotSpheres
+from planning.safety.barrier import validate_barrier_config
+
+
+@dataclass
+class SafetyFilterConfig:
+    dt: float = 0.01
+    kp: float = 10.0                       # 1/s, position error feedback into v_ref
+    correction_max: float = 0.5            # rad/s, cap on that feedback
+    weights: list[float] = field(default_factory=lambda: [1.0] * 6)
+    regularization: float = 1.0e-3     # pull towards the previous velocity
+    resync_tolerance: float = 0.2          # rad, measured vs own command state
+    fruit_radius: float = 0.035            # m, held-object sphere at the TCP
+    max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
+    stop_when_human_unknown: bool = False
+    joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
+    joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
+    joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)
+    human_clearance: HumanClearanceConfig = field(default_factory=HumanClearanceConfig)
+    above_palm: AbovePalmConfig = field(default_factory=AbovePalmConfig)
+    table_clearance: TableClearanceConfig = field(default_factory=TableClearanceConfig)
+    self_clearance: SelfClearanceConfig = field(default_factory=SelfClearanceConfig)
+    speed_separation: SpeedSeparationConfig = field(default_factory=SpeedSeparationConfig)
+    gripper_interlock: GripperInterlockConfig = field(default_factory=GripperInterlockConfig)
+    funnel: PalmFunnelConfig = field(default_factory=PalmFunnelConfig)
+    osqp: OsqpConfig = field(default_factory=OsqpConfig)
+
+
+@dataclass
+class FilterInputs:
+    arm_command: np.ndarray                  # (18,) q, v, a from the smoother
+    arm_state: np.ndarray                    # (12,) measured q, v
+    gripper_command: float = 0.0             # desired width, m
+    gripper_state: float = 0.0               # measured width, m
+    human: HumanPoints = field(default_factory=HumanPoints)
+    palm: PalmState = field(default_factory=PalmState)
+    delivering: float = 0.0                  # 1.0 while carrying the object to the palm
+
+
+@dataclass
+class FilterMemory:
+    q: np.ndarray = field(default_factory=lambda: np.zeros(NV))
+    v: np.ndarray = field(default_factory=lambda: np.zeros(NV))
+    gripper: float = 0.0
+    initialized: bool = False
+    human_points: np.ndarray | None = None
+    human_time: float = 0.0
+    human_velocities: np.ndarray | None = None
+
+
+@dataclass
+class SafetyDiagnostics:
+    active: tuple = ()                 # names of constraints with an active row
+    relaxed: tuple = ()                # barriers relaxed to the reachable set
+    slack: float = 0.0                 # speed-separation excess, m/s
+    solve_time: float = 0.0            # s, OSQP solve
+    qp_time: float = 0.0               # s, OSQP update + solve through Python
+    step_time: float = 0.0             # s, the whole step
+    iterations: int = 0
+    status: str = ""
+    safe_stop_reason: str = ""         # "" when the QP's answer was used
+    fallback: str = ""                 # "no recovery" when the fallback QP was used
+    resynced: bool = False
+    holding: bool = False
+    exempt: bool = False               # gripper/fruit exempt (release funnel)
+    gripper_blocked: bool = False
+    separation: float = float("inf")   # m, robot-human
+    speed_limit: float = float("inf")  # m/s, TCP
+    above_palm_branch: str = ""
+
+
+@dataclass
+class SafetyOutput:
+    v: np.ndarray
+    q_next: np.ndarray
+    gripper: float
+    diagnostics: SafetyDiagnostics
+
+
+class SafetyFilter:
+    def __init__(self, arm: ArmModel, config: SafetyFilterConfig | None = None, spheres=ARM_SPHERES):
+        self.arm = arm
+        self.config = cfg = config or SafetyFilterConfig()
+        self._validate_config()
+        self.spheres = RobotSpheres(arm, spheres, fruit_radius=cfg.fruit_radius)
+        groups = self.spheres.groups
+        self.box_constraints = [c for c, on in (
+            (JointPositionLimit(cfg.joint_position), cfg.joint_position.enabled),
+            (JointVelocityLimit(cfg.joint_velocity), cfg.joint_velocity.enabled),
+            (JointAccelerationLimit(cfg.joint_acceleration), cfg.joint_acceleration.enabled)) if on]
+        optional = (
+            (lambda: HumanClearance(len(self.spheres), cfg.human_clearance), cfg.human_clearance.enabled),
+            (lambda: AbovePalm(cfg.above_palm), cfg.above_palm.enabled),
+            (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
+            (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
+            (lambda: SpeedSeparation(cfg.speed_separation), cfg.speed_separation.enabled))
+        self.constraints = self.box_constraints + [make() for make, on in optional if on]
+        self.interlock = GripperInterlock(cfg.gripper_interlock)
+        self.num_rows = sum(c.num_rows for c in self.constraints) + 1      # + sigma >= 0
+        w = np.asarray(cfg.weights, dtype=float)
+        ss = cfg.speed_separation
+        self.p_diagonal = 2.0 * np.concatenate([w + cfg.regularization, [ss.slack_weight]])
+        self.qp = SafetyQp(self.p_diagonal, self.num_rows, cfg.osqp)
+        self.memory = FilterMemory()
+
+    def _validate_config(self):
+        cfg = self.config
+        if cfg.dt <= 0 or len(cfg.weights) != NV or min(cfg.weights) <= 0:
+            raise ValueError(f"SafetyFilterConfig: dt must be > 0 and weights 6 positive numbers, "
+                             f"got dt={cfg.dt}, weights={cfg.weights}")
+        for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance"):
+            validate_barrier_config(getattr(cfg, name).barrier, cfg.dt, name)
+
+    # ------------------------------------------------------------------ API
+    def reset(self, q: np.ndarray, v: np.ndarray | None = None, gripper: float = 0.0) -> None:
+        self.memory = FilterMemory(np.array(q, dtype=float), np.zeros(NV) if v is None else np.array(v, float),
+                                   float(gripper), True)
+
+    def step(self, inputs: FilterInputs) -> SafetyOutput:
+        """Stateful convenience: ``compute`` with the filter's own memory."""
+        output, self.memory = self.compute(self.memory, inputs)
+        return output
+
+    def compute(self, memory: FilterMemory, inputs: FilterInputs) -> tuple[SafetyOutput, FilterMemory]:
+        start = time.perf_counter()
+        arm_command, arm_state = self._shaped(inputs)
+        human, palm = inputs.human.checked(), inputs.palm.checked()
+        reason = self._bad_input_reason(arm_command, arm_state, inputs, human, palm)
+        memory, resynced = self._synced(memory, arm_state, inputs.gripper_state)
+        if reason:
+            return self._safe_stop(memory, reason, resynced, start)
+        memory = self._with_human_velocity(memory, human)
+        output = self._solve_step(memory, arm_command, inputs, human, palm, resynced)
+        if output is None:
+            return self._safe_stop(memory, self._last_qp_reason, resynced, start)
+        output.diagnostics.step_time = time.perf_counter() - start
+        new_memory = replace(memory, q=output.q_next, v=output.v, gripper=output.gripper)
+        return output, new_memory
+
+    # -------------------------------------------------------------- helpers
+    @staticmethod
+    def _shaped(inputs: FilterInputs):
+        arm_command = np.asarray(inputs.arm_command, dtype=float).reshape(-1)
+        arm_state = np.asarray(inputs.arm_state, dtype=float).reshape(-1)
+        if arm_command.shape != (3 * NV,) or arm_state.shape != (2 * NV,):
+            raise ValueError(f"SafetyFilter: arm_command must have 18 entries (q, v, a) and arm_state 12 "
+                             f"(q, v); got {arm_command.shape[0]} and {arm_state.shape[0]}")
+        return arm_command, arm_state
+
+    def _bad_input_reason(self, arm_command, arm_state, inputs, human, palm) -> str:
+        checks = (
+            ("arm_state", np.all(np.isfinite(arm_state))),
+            ("arm_command", np.all(np.isfinite(arm_command))),
+            ("gripper_command", np.isfinite(inputs.gripper_command)),
+            ("gripper_state", np.isfinite(inputs.gripper_state)),
+            ("delivering", np.isfinite(inputs.delivering)),
+            ("human_points", not human.valid or human.is_finite()),
+            ("palm", not palm.valid or palm.is_finite()),
+        )
+        for name, ok in checks:
+            if not ok:
+                return f"non-finite {name}"
+        if self.config.stop_when_human_unknown and not human.valid:
+            return "human not perceived"
+        return ""
+
+    def _synced(self, memory: FilterMemory, arm_state: np.ndarray, gripper_state: float):
+        """Initialise from, or re-sync to, the measured state when it is usable."""
+        if not np.all(np.isfinite(arm_state)):
+            if not memory.initialized:
+                raise ValueError("SafetyFilter: cannot initialise, the first arm_state is not finite")
+            return memory, False
+        q_meas, v_meas = arm_state[:NV], arm_state[NV:]
+        if not memory.initialized:
+            width = float(gripper_state) if np.isfinite(gripper_state) else 0.0
+            return replace(memory, q=q_meas.copy(), v=v_meas.copy(), gripper=width, initialized=True), False
+        if np.max(np.abs(q_meas - memory.q)) > self.config.resync_tolerance:
+            return replace(memory, q=q_meas.copy(), v=v_meas.copy()), True
+        return memory, False
+
+    def _with_human_velocity(self, memory: FilterMemory, human: HumanPoints) -> FilterMemory:
+        """Human point velocities: given, or differenced between time stamps, capped."""
+        if not human.valid:
+            return replace(memory, human_points=None, human_velocities=None)
+        if human.velocities is not None:
+            vel = human.velocities
+        elif memory.human_points is not None and memory.human_points.shape == human.points.shape:
+            if human.time > memory.human_time:
+                vel = (human.points - memory.human_points) / (human.time - memory.human_time)
+            elif human.time == memory.human_time:
+                return memory                              # same measurement: keep the estimate
+            else:
+                vel = np.zeros_like(human.points)
+        else:
+            vel = np.zeros_like(human.points)
+        speed = np.linalg.norm(vel, axis=1, keepdims=True)
+        vel = vel * np.minimum(1.0, self.config.max_human_speed / np.maximum(speed, 1e-12))
+        return replace(memory, human_points=human.points.copy(), human_time=human.time, human_velocities=vel)
+
+    def reference_velocity(self, q: np.ndarray, arm_command: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        q_cmd, v_cmd, a_cmd = arm_command[:NV], arm_command[NV:2 * NV], arm_command[2 * NV:]
+        correction = np.clip(cfg.kp * (q_cmd - q), -cfg.correction_max, cfg.correction_max)
+        return v_cmd + 0.5 * a_cmd * cfg.dt + correction
+
+    def build_step(self, memory: FilterMemory, inputs: FilterInputs, human: HumanPoints,
+                   palm: PalmState) -> tuple[StepState, StepContext]:
+        cfg = self.config
+        kin = self.spheres.evaluate(memory.q)
+        state = StepState(memory.q, memory.v, cfg.dt, self.arm.limits, kin, self.spheres.groups)
+        delivering = bool(inputs.delivering > 0.5)
+        holding = is_holding(memory.gripper, float(inputs.gripper_state), delivering, cfg.gripper_interlock)
+        funnel = ReleaseFunnel(palm, cfg.funnel) if palm.valid else None
+        velocities = (memory.human_velocities if memory.human_velocities is not None
+                      else np.zeros_like(human.points))
+        context = StepContext(human, velocities, palm, delivering, holding, funnel,
+                              sphere_active=(self.spheres.groups != "fruit") | holding)
+        context.exempt = exempt_spheres(self.spheres.groups, kin.tcp_position, context,
+                                        cfg.human_clearance) & context.sphere_active
+        return state, context
+
+    def _solve_step(self, memory, arm_command, inputs, human, palm, resynced) -> SafetyOutput | None:
+        cfg = self.config
+        state, context = self.build_step(memory, inputs, human, palm)
+        v_ref = self.reference_velocity(memory.q, arm_command)
+        w = np.asarray(cfg.weights, dtype=float)
+        c = np.concatenate([-2.0 * (w * v_ref + cfg.regularization * memory.v),
+                            [cfg.speed_separation.slack_linear_weight]])
+        result = self.qp.solve(c, *self.assemble(state, context))
+        fallback = ""
+        if not result.accepted:
+            # Recoveries of several violated barriers can conflict; without
+            # them the arm at least makes nothing worse.
+            context.recover = False
+            retry = self.qp.solve(c, *self.assemble(state, context))
+            retry.solve_time += result.solve_time
+            result, fallback = retry, "no recovery"
+        self._last_result = result
+        if not result.accepted:
+            self._last_qp_reason = f"qp {result.status}"
+            return None
+        box_lo, box_hi = self.joint_box(state)
+        v = np.clip(result.x[:NV], box_lo, box_hi)
+        gripper, blocked = self.interlock.apply(
+            float(inputs.gripper_command), memory.gripper, context.holding,
+            in_release_zone(state.spheres.tcp_position, palm, context.funnel))
+        diag = self._diagnostics(result, state, context, resynced, blocked)
+        diag.fallback = fallback
+        return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
+
+    def assemble(self, state: StepState, context: StepContext):
+        """Stack every constraint's rows, plus sigma >= 0."""
+        parts = [c.rows(state, context) for c in self.constraints]
+        slack_row = np.zeros((1, NX))
+        slack_row[0, SLACK] = 1.0
+        A = np.vstack([p[0] for p in parts] + [slack_row])
+        lo = np.concatenate([p[1] for p in parts] + [[0.0]])
+        hi = np.concatenate([p[2] for p in parts] + [[np.inf]])
+        return A, lo, hi
+
+    def joint_box(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = np.full(NV, -np.inf), np.full(NV, np.inf)
+        for c in self.box_constraints:
+            b_lo, b_hi = c.bounds(state)
+            lo, hi = np.maximum(lo, b_lo), np.minimum(hi, b_hi)
+        return lo, hi
+
+    def _diagnostics(self, result, state, context, resynced, blocked) -> SafetyDiagnostics:
+        active, relaxed, row = [], [], 0
+        for c in self.constraints:
+            y = result.y[row:row + c.num_rows]
+            if np.any(np.abs(y) > 1e-6):
+                active.append(c.name)
+            if np.any(c.relaxed):
+                relaxed.append(c.name)
+            row += c.num_rows
+        speed = next((c for c in self.constraints if isinstance(c, SpeedSeparation)), None)
+        above = next((c for c in self.constraints if isinstance(c, AbovePalm)), None)
+        return SafetyDiagnostics(
+            active=tuple(active), relaxed=tuple(relaxed), slack=float(max(result.x[SLACK], 0.0)),
+            solve_time=result.solve_time, qp_time=result.wall_time, iterations=result.iterations,
+            status=result.status, resynced=resynced, holding=context.holding,
+            exempt=bool(np.any(context.exempt)), gripper_blocked=blocked,
+            separation=speed.last_separation if speed else float("inf"),
+            speed_limit=speed.last_limit if speed else float("inf"),
+            above_palm_branch=above.branch if above else "")
+
+    def _safe_stop(self, memory: FilterMemory, reason: str, resynced: bool, start: float):
+        step = self.arm.limits.a_max * self.config.dt
+        v = memory.v - np.clip(memory.v, -step, step)
+        q_next = memory.q + v * self.config.dt
+        diag = SafetyDiagnostics(safe_stop_reason=reason, resynced=resynced, status="safe stop",
+                                 step_time=time.perf_counter() - start)
+        output = SafetyOutput(v, q_next, memory.gripper, diag)
+        return output, replace(memory, q=q_next, v=v)
