@@ -86,7 +86,6 @@ class IkSolver:
         self.q_max = np.asarray(arm.limits.q_max, dtype=float)
         c = self.config
         self._w = np.r_[np.full(3, c.position_weight), np.full(3, c.rotation_weight)]
-        self._rng = np.random.default_rng(c.seed)
 
     def solve(self, position: np.ndarray, rotation: np.ndarray, q_start: np.ndarray) -> IkResult:
         """IK for TCP pose (position (3,), rotation (3,3)) starting from q_start (6,)."""
@@ -99,10 +98,11 @@ class IkSolver:
                 and np.all(np.isfinite(q_start))):
             raise ValueError("IK target pose or q_start contains NaN/inf")
         result = self._solve_from(position, rotation, np.clip(q_start, self.q_min, self.q_max))
+        rng = np.random.default_rng(self.config.seed)      # same seeds every call: reproducible
         for _ in range(self.config.restarts):
             if result.success:
                 break
-            seed = self._rng.uniform(self.q_min, self.q_max)
+            seed = rng.uniform(self.q_min, self.q_max)
             retry = self._solve_from(position, rotation, seed)
             if retry.success or _weighted(retry, self._w) < _weighted(result, self._w):
                 result = retry
