@@ -23,7 +23,7 @@ import numpy as np
 
 from give_drake.hand_types import NUM_KEYPOINTS, HandObservation
 from give_drake.sip.backends import SipBackend, SipRequest
-from give_drake.sip.prompt import ParseError, compose_instruction, parse_reply, semantic_tuple
+from give_drake.sip.prompt import compose_instruction, parse_reply, semantic_tuple
 from give_drake.vgp import (INDEX_CHAIN, CameraIntrinsics, VgpConfig, augment_image,
                             compute_ray, fixed_k_ray)
 
@@ -255,10 +255,12 @@ def _nearest_candidate(point: np.ndarray, candidates: dict[str, np.ndarray]) -> 
     return min(candidates, key=lambda k: np.linalg.norm(candidates[k] - point))
 
 
-def sweep_extension_k(frames: list[PointingFrame], k_values=None) -> dict:
+def sweep_extension_k(frames: list[PointingFrame], k_values=None,
+                      accuracy_tolerance: float = 0.02) -> dict:
     """For each K: fraction of frames whose fixed-K ray ends nearest the target
     among the candidates (grounding accuracy) and the mean endpoint-to-target
-    distance (px).  ``best_k``: highest accuracy, ties broken by smaller error."""
+    distance (px).  ``best_k``: among the K within ``accuracy_tolerance`` of the
+    best accuracy (a few frames' difference is noise), the smallest error."""
     k_values = list(k_values) if k_values is not None else [2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 14]
     rows = {}
     for k in k_values:
@@ -272,8 +274,11 @@ def sweep_extension_k(frames: list[PointingFrame], k_values=None) -> dict:
             errors.append(np.linalg.norm(end - frame.candidates_px[frame.target]))
         rows[float(k)] = {"grounding_accuracy": hits / len(frames),
                           "mean_error_px": float(np.mean(errors))}
-    best = max(rows, key=lambda k: (rows[k]["grounding_accuracy"], -rows[k]["mean_error_px"]))
-    return {"n_frames": len(frames), "by_k": rows, "best_k": best}
+    top = max(row["grounding_accuracy"] for row in rows.values())
+    contenders = [k for k, row in rows.items()
+                  if row["grounding_accuracy"] >= top - accuracy_tolerance - 1e-12]
+    best = min(contenders, key=lambda k: rows[k]["mean_error_px"])
+    return {"n_frames": len(frames), "by_k": rows, "best_k": best, "contenders": contenders}
 
 
 def compare_fixed_vs_adaptive(n: int = 60, seed: int = 0, k: float | None = None,
@@ -399,7 +404,7 @@ def perception_validation_table(frames: list[LabelledFrame], backend: SipBackend
             grounded_frames += bool(frame.target_name or frame.target_side)
             try:
                 parsed = parse_reply(backend.query(request))
-            except (ParseError, Exception):     # a failed query is a wrong answer
+            except Exception:     # a failed query or unparsable reply is a wrong answer
                 failures += 1
                 continue
             correct["gesture_recognition"] += classify_gesture(parsed.gesture_description) == frame.gesture

@@ -41,7 +41,8 @@ import itertools
 import logging
 import threading
 from collections import OrderedDict
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import CancelledError, Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeoutError
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,6 +114,25 @@ class SemanticIntentSystem(LeafSystem):
     @property
     def backend(self) -> SipBackend:
         return self._backend
+
+    def wait_for_pending_query(self, context, timeout_s: float) -> bool:
+        """Block (outside a simulation step) until the pending query, if any, has
+        finished; True if none is left running.  For offline evaluation with a
+        real VLM, where reproducibility matters more than wall-clock time."""
+        s = self._state(context)
+        if not s.pending:
+            return True
+        with self._futures_lock:
+            future = self._futures.get(s.pending_id)
+        if future is None:
+            return True
+        try:
+            future.exception(timeout=timeout_s)
+        except FutureTimeoutError:
+            return False
+        except CancelledError:
+            pass
+        return True
 
     def close(self) -> None:
         """Stop the worker threads (pending queries are abandoned)."""

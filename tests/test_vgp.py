@@ -213,3 +213,12 @@ def test_camera_intrinsics_round_trip():
     points = np.array([[0.1, -0.2, 1.5], [-0.3, 0.1, 0.8]])
     uv = intr.project(points)
     np.testing.assert_allclose(intr.back_project(uv, points[:, 2]), points)
+
+
+def test_default_k_is_near_optimal_in_the_synthetic_sweep():
+    from give_drake.bench_prompt import sweep_extension_k, synthetic_pointing_frames
+    frames = synthetic_pointing_frames(150, X_WC, INTRINSICS, seed=0)
+    sweep = sweep_extension_k(frames, [3, 5, 6, 7, 8, 9, 11])
+    assert VgpConfig().extension_k in sweep["contenders"]
+    assert sweep["best_k"] in sweep["contenders"]
+    assert sweep["by_k"][7.0]["grounding_accuracy"] > sweep["by_k"][3.0]["grounding_accuracy"] + 0.2

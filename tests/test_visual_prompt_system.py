@@ -137,3 +137,12 @@ def test_construction_errors_are_clear():
         VisualPromptSystem(VgpConfig(mode="depth_adaptive"), camera_info=CAMERA)
     with pytest.raises(ValueError, match="4x4"):
         VisualPromptSystem(VgpConfig(), camera_info=CAMERA, X_WC=np.eye(3))
+
+
+def test_config_loads_from_yaml_and_is_validated_by_the_system():
+    from pydrake.common.yaml import yaml_load_typed
+    config = yaml_load_typed(schema=VgpConfig, data="mode: keypoints\nray_color: [0, 0, 255]\n")
+    assert config.mode == "keypoints" and config.ray_color == [0, 0, 255]
+    bad = yaml_load_typed(schema=VgpConfig, data="mode: sparkles\n")   # loader skips __post_init__
+    with pytest.raises(ValueError, match="mode"):
+        VisualPromptSystem(bad)
