@@ -164,13 +164,16 @@ def paint_finger_depth(depth: np.ndarray, finger_W: np.ndarray, X_WC: np.ndarray
 
 @dataclass
 class PointingFrame:
-    """One synthetic pointing view: keypoints and the candidates' pixels."""
+    """One pointing view for the K sweep: the hand's (21, 2) keypoints, the
+    target's name and every candidate's pixel (e.g. the projected object
+    centres of a rendered scene).  The world-frame fields are only needed by
+    ``compare_fixed_vs_adaptive``."""
 
     keypoints_px: np.ndarray
-    finger_W: np.ndarray
     target: str
     candidates_px: dict[str, np.ndarray]
-    candidates_W: dict[str, np.ndarray]
+    finger_W: np.ndarray | None = None
+    candidates_W: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def synthetic_pointing_frames(n: int = 200, X_WC: np.ndarray | None = None,
@@ -193,7 +196,8 @@ def synthetic_pointing_frames(n: int = 200, X_WC: np.ndarray | None = None,
                                    bend_deg=rng.uniform(0.0, 10.0))
         kp = hand_keypoints_px(finger, X_WC, intrinsics)
         kp = kp + keypoint_noise_px * rng.standard_normal(kp.shape)
-        frames.append(PointingFrame(kp, finger, target, candidates_px, centres))
+        frames.append(PointingFrame(kp, target, candidates_px, finger_W=finger,
+                                    candidates_W=centres))
     return frames
 
 
@@ -228,7 +232,31 @@ def bench_vgp_overlay(n_frames: int = 300, width: int = 640, height: int = 480,
             augment_image(image, obs, config, depth, intrinsics, X_WC)
             samples.append(time.perf_counter() - start)
         results[mode] = _timings_ms(samples)
+    results["system_ray"] = _bench_system_overlay(image, observations, n_frames)
     return results
+
+
+def _bench_system_overlay(image: np.ndarray, observations: list, n_frames: int) -> dict:
+    """The same overlay through VisualPromptSystem (fix the hand input, Eval the image)."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from give_drake.visual_prompt_system import VisualPromptSystem
+
+    system = VisualPromptSystem(VgpConfig(mode="ray"))
+    context = system.CreateDefaultContext()
+    rgb = ImageRgba8U(image.shape[1], image.shape[0])
+    rgb.mutable_data[:] = image
+    system.GetInputPort("rgb_image").FixValue(context, rgb)
+    hand_port, image_port = system.GetInputPort("hand_observation"), system.GetOutputPort(
+        "augmented_image")
+    samples = []
+    for i in range(n_frames):
+        hand_port.FixValue(context, AbstractValue.Make(observations[i % len(observations)]))
+        start = time.perf_counter()
+        image_port.Eval(context)
+        samples.append(time.perf_counter() - start)
+    return _timings_ms(samples)
 
 
 def bench_sip_rules(n_queries: int = 2000) -> dict:

@@ -81,6 +81,9 @@ class SemanticState:
 
 
 class SemanticIntentSystem(LeafSystem):
+    """Semantic Intent Parsing; ports and behaviour in the module docstring.
+    ``backend`` defaults to ``make_backend(config)``."""
+
     def __init__(self, config: PromptConfig | None = None, backend: SipBackend | None = None):
         super().__init__()
         self._config = config or PromptConfig()

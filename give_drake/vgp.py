@@ -25,15 +25,16 @@ oriented from MCP to tip, and started at the tip's projection onto the line,
 * the table plane ``n . (X - p0) = 0``: ``t = n . (p0 - o) / (n . d)``, t > 0;
 * the observed scene: samples ``r(t_i)`` are projected into the depth image;
   the ray is *behind* the surface when ``z(t_i) > D(u_i, v_i) + margin``; the
-  first behind-sample after an in-front one is the hit, refined by linear
-  interpolation of the gap ``z - D`` to zero.  Surfaces within
+  first behind-sample after an in-front one marks the hit, which is placed
+  where the gap ``z - D`` crosses zero (linear interpolation between the last
+  sample not behind the surface and the next).  Surfaces within
   ``hand_exclusion_radius_m`` of the fingertip are ignored (the hand's own).
+  For an object on the table this is its surface facing the hand.
 
 The 2D ray is then drawn from the fingertip keypoint to the projection of the
 hit.  Without a hit (or without depth) the fixed-K ray is drawn instead and the
 3D hit is reported invalid.
 """
-
 
 import functools
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ _SCALE = 1 << _SHIFT
 _MAX_COORD = 1e5      # beyond this a point is off any image we draw on
 
 
+# No "from __future__ import annotations" here: yaml_load_typed needs the real types.
 @dataclass
 class VgpConfig:
     """How the visual prompt is drawn.  Colours are RGB, 0..255."""

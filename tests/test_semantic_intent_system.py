@@ -214,7 +214,8 @@ class ChatServer:
 
 
 @pytest.fixture
-def servers():
+def servers(monkeypatch):
+    monkeypatch.setenv("no_proxy", "127.0.0.1,localhost")    # reach the local server directly
     started = []
     yield lambda *args, **kwargs: started.append(ChatServer(*args, **kwargs)) or started[-1]
     for server in started:

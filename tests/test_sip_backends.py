@@ -138,6 +138,7 @@ def echo_authorization(handler) -> dict:
 @pytest.fixture
 def serve(monkeypatch):
     monkeypatch.setenv("TEST_SIP_KEY", FAKE_KEY)
+    monkeypatch.setenv("no_proxy", "127.0.0.1,localhost")    # reach the local server directly
     servers = []
 
     def start(steps, **overrides):
@@ -265,7 +266,8 @@ def test_openai_invalid_json(serve):
         no_choices.query(request())
 
 
-def test_openai_connection_refused_is_a_backend_error():
+def test_openai_connection_refused_is_a_backend_error(monkeypatch):
+    monkeypatch.setenv("no_proxy", "127.0.0.1,localhost")
     import socket
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -1,6 +1,5 @@
 """Configuration of Semantic Intent Parsing (backend, timing, VLM endpoints)."""
 
-
 from dataclasses import dataclass, field
 
 from give_drake.hand_types import GESTURES
@@ -8,6 +7,7 @@ from give_drake.hand_types import GESTURES
 SIP_BACKENDS = ("rules", "openai", "gemini", "none")
 
 
+# No "from __future__ import annotations" here: yaml_load_typed needs the real types.
 @dataclass
 class PromptConfig:
     """SIP settings.  API keys are never stored here, only the names of the
