@@ -18,7 +18,12 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
+from pydrake.systems.primitives import MatrixGain
+
+from give_drake.chunk_smoother_system import ChunkSmootherSystem
 from give_drake.human_actor import HumanActor
+from give_drake.policy_system import PolicySystem
+from planning.robot_model import ArmModel
 from give_drake.image_recorder import ImageRecorder
 from give_drake.robot_command import RobotCommandMux, RobotStateDemux
 from give_drake.scenario import Scenario
@@ -42,6 +47,10 @@ class GiveDiagram:
     def video(self):
         return self.sinks.get("head_rgb")
 
+    def episode_results(self, context) -> dict:
+        """What the monitoring systems measured, for the episode record."""
+        return {}
+
     def close_recorders(self) -> None:
         for sink in self.sinks.values():
             sink.close()
@@ -54,6 +63,29 @@ def target_position(scenario: Scenario) -> np.ndarray:
     placement = scenario.target_placement()
     x, y = scenario.object_xy(placement)
     return np.array([x, y, scenario.table.height + FRUIT_REST_HEIGHT[placement.name]])
+
+
+def _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux):
+    """PolicySystem -> ChunkSmootherSystem -> RobotCommandMux."""
+    policy = builder.AddNamedSystem("policy", PolicySystem(plant, scenario, scenario.policy))
+    builder.Connect(demux.GetOutputPort("arm_state"), policy.GetInputPort("arm_state"))
+    builder.Connect(demux.GetOutputPort("state14"), policy.GetInputPort("robot_state"))
+    builder.Connect(station.GetOutputPort("body_poses"), policy.GetInputPort("body_poses"))
+    builder.Connect(actor.GetOutputPort("phase"), policy.GetInputPort("human_phase"))
+    builder.Connect(actor.GetOutputPort("palm"), policy.GetInputPort("palm"))
+    if station.HasOutputPort("head_rgb"):
+        builder.Connect(station.GetOutputPort("head_rgb"), policy.GetInputPort("augmented_image"))
+    if station.HasOutputPort("wrist_rgb"):
+        builder.Connect(station.GetOutputPort("wrist_rgb"), policy.GetInputPort("wrist_image"))
+    smoother = builder.AddNamedSystem("chunk_smoother",
+                                      ChunkSmootherSystem(ArmModel("right"), scenario.smoother))
+    builder.Connect(policy.GetOutputPort("action_chunk"), smoother.GetInputPort("action_chunk"))
+    builder.Connect(demux.GetOutputPort("arm_state"), smoother.GetInputPort("arm_state"))
+    select_qv = builder.AddNamedSystem("select_qv", MatrixGain(np.eye(12, 18)))
+    builder.Connect(smoother.GetOutputPort("arm_command"), select_qv.get_input_port())
+    builder.Connect(select_qv.get_output_port(), mux.GetInputPort("arm_desired_state"))
+    builder.Connect(smoother.GetOutputPort("gripper_command"), mux.GetInputPort("gripper_width"))
+    return policy
 
 
 def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = None) -> GiveDiagram:
@@ -80,6 +112,9 @@ def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = N
                     station.GetInputPort("robot_desired_state"))
     demux = builder.AddNamedSystem("robot_state", RobotStateDemux(names))
     builder.Connect(station.GetOutputPort("robot_state"), demux.GetInputPort("robot_state"))
+    policy = None
+    if scenario.policy.backend != "none":
+        policy = _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux)
 
     for port in ("head_rgb", "head_depth", "head_label", "wrist_rgb", "body_poses"):
         if station.HasOutputPort(port):

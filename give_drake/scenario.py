@@ -20,7 +20,10 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from give_drake.expert_policy import ExpertConfig
 from give_drake.human_actor import HumanActorConfig
+from give_drake.policy_system import PolicyConfig
+from planning.chunk_smoother import ChunkSmootherConfig
 
 FRUITS = ("peach", "mango", "carrot")
 # Height of each fruit's centre above the table when resting (m): peach sphere
@@ -90,6 +93,9 @@ class Scenario:
     target: str = "peach"
     human: HumanConfig = dc.field(default_factory=HumanConfig)
     human_actor: HumanActorConfig = dc.field(default_factory=HumanActorConfig)
+    policy: PolicyConfig = dc.field(default_factory=PolicyConfig)
+    expert: ExpertConfig = dc.field(default_factory=ExpertConfig)
+    smoother: ChunkSmootherConfig = dc.field(default_factory=ChunkSmootherConfig)
     head_camera: CameraConfig = dc.field(default_factory=CameraConfig)
     wrist_camera: CameraConfig = dc.field(
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
@@ -105,6 +111,21 @@ class Scenario:
 
 
 # --- structural check of the raw YAML against the dataclasses -----------------
+
+def resolve_field_types(schema, _seen=None) -> None:
+    """Replace string annotations (``from __future__ import annotations``) in
+    ``schema`` and every dataclass it nests with the real types, which
+    ``yaml_load_typed`` needs."""
+    _seen = set() if _seen is None else _seen
+    if not dc.is_dataclass(schema) or schema in _seen:
+        return
+    _seen.add(schema)
+    hints = typing.get_type_hints(schema)
+    for f in dc.fields(schema):
+        f.type = hints[f.name]
+        for tp in (hints[f.name], *typing.get_args(hints[f.name])):
+            resolve_field_types(tp, _seen)
+
 
 def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
@@ -216,6 +237,7 @@ def load_scenario(path, overrides=None) -> "Scenario":
         raise ScenarioError(f"{path}: cannot read scenario file ({e.strerror})") from None
     try:
         data = yaml.safe_load(text)
+        resolve_field_types(Scenario)
         check_scenario_data(data)
         scenario = yaml_load_typed(schema=Scenario, data=text) if data else Scenario()
         for key, value in (overrides or {}).items():

@@ -84,42 +84,53 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def run_episode(scenario, out_dir: Path, live_meshcat: bool = False) -> dict:
-    """Simulate ``scenario``, write the run folder, return the episode record."""
+def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False) -> dict:
+    """Simulate ``scenario`` and return the episode record.
+
+    With ``out_dir`` the run folder gets episode.json, replay.html, head.mp4 and
+    keyframes; with ``None`` nothing is written and no Meshcat is started
+    (sweeps).
+    """
     from pydrake.geometry import Meshcat
     from pydrake.systems.analysis import Simulator
 
     from give_drake.diagram import MakeGiveDiagram
-    from give_drake.image_recorder import ImageRecorder
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    meshcat = Meshcat()
+    recording = out_dir is not None
+    if recording:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    meshcat = Meshcat() if (recording or live_meshcat) else None
     if live_meshcat:
         print(f"Meshcat live view: {meshcat.web_url()}", flush=True)
-    give = MakeGiveDiagram(scenario, meshcat=meshcat, recorders=_recorders(scenario, out_dir))
+    give = MakeGiveDiagram(scenario, meshcat=meshcat,
+                           recorders=_recorders(scenario, out_dir) if recording else None)
     simulator = Simulator(give.diagram)
     simulator.set_target_realtime_rate(1.0 if live_meshcat else 0.0)
-    meshcat.StartRecording(frames_per_second=30.0)
+    if meshcat is not None:
+        meshcat.StartRecording(frames_per_second=30.0)
     simulator.Initialize()
     wall_start = time.perf_counter()
     simulator.AdvanceTo(scenario.duration)
     wall = time.perf_counter() - wall_start
-    meshcat.StopRecording()
-    meshcat.PublishRecording()
-    (out_dir / "replay.html").write_text(meshcat.StaticHtml())
-    give.close_recorders()
-
+    context = simulator.get_context()
     record = {
         "scenario": dc.asdict(scenario),
         "seed": scenario.random_seed,
-        "sim_time_s": simulator.get_context().get_time(),
+        "sim_time_s": context.get_time(),
         "wall_time_s": wall,
         "real_time_factor": scenario.duration / wall if wall > 0 else None,
-        "human_phases": give.human_actor.phase_log(simulator.get_context()),
-        "head_video": {"file": "head.mp4", "frames": give.video.frames,
-                       "keyframes": give.video.keyframes} if give.video else None,
+        "human_phases": give.human_actor.phase_log(context),
     }
-    (out_dir / "episode.json").write_text(json.dumps(record, indent=2, default=_jsonable))
+    record.update(give.episode_results(context))
+    if recording:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        (out_dir / "replay.html").write_text(meshcat.StaticHtml())
+        give.close_recorders()
+        video = give.video
+        record["head_video"] = ({"file": "head.mp4", "frames": video.frames,
+                                 "keyframes": video.keyframes} if video else None)
+        (out_dir / "episode.json").write_text(json.dumps(record, indent=2, default=_jsonable))
     return record
 
 

@@ -85,3 +85,30 @@ def test_simulate_writes_the_run_folder(tmp_path, capsys):
     assert frames[0].shape == (480, 640, 3) and frames[-1].mean() > 20
     keyframe = imageio.imread(out / record["head_video"]["keyframes"][0])
     assert keyframe.mean() > 20                       # a real render, not a blank frame
+
+
+def render_pointing(participant):
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    scenario.human.participant = participant
+    scenario.head_camera.label_image = True
+    scenario.wrist_camera.enabled = False
+    give = MakeGiveDiagram(scenario)
+    context = give.diagram.CreateDefaultContext()
+    advance_until_pointing(give, context)
+    label = give.diagram.GetOutputPort("head_label").Eval(context).data[:, :, 0]
+    rgb = give.diagram.GetOutputPort("head_rgb").Eval(context).data[:, :, :3].astype(float)
+    plant = give.plant
+    human = plant.GetModelInstanceByName("human")
+    bodies = {plant.get_body(i).name(): int(i) for i in plant.GetBodyIndices(human)}
+    sleeve = np.isin(label, [i for n, i in bodies.items() if "forearm" in n])
+    skin = np.isin(label, [i for n, i in bodies.items() if "forearm" not in n])
+    return skin.sum(), rgb[skin].mean(axis=0), rgb[sleeve].mean(axis=0)
+
+
+def test_participants_change_hand_size_and_colours_in_the_image():
+    small_px, small_skin, small_sleeve = render_pointing("unseen_1")   # 0.88x, dark, red
+    big_px, big_skin, big_sleeve = render_pointing("unseen_2")         # 1.12x, medium, green
+    assert big_px > 1.3 * small_px                   # area grows ~ scale^2 (1.62x)
+    assert big_skin.mean() > small_skin.mean() + 30  # medium skin is lighter than dark
+    assert small_sleeve[0] > small_sleeve[1] + 40    # red sleeve
+    assert big_sleeve[1] > big_sleeve[0] + 30        # green sleeve
