@@ -16,8 +16,10 @@ Grasp      the target is *held* -- |p_T - p_target| <= hold_radius and
            Gripper *closed at the target*: |p_T - p_target| <= approach_radius and
            w <= w_max - close_width_drop (w_max: widest opening seen).  No lift
            within grasp_lift_timeout of the first close -> ``grasp_miss``.  Once
-           the target has been lifted while held, |p_T - p_target| > drop_distance
-           before the gripper has released it -> ``drop``.
+           the target has been lifted while held, its offset in the TCP frame,
+           o = R_WT^T (p_target - p_T), moving by |o - o_lift| > drop_distance from
+           where it sat at the lift, before the gripper has released it -> ``drop``
+           (a held fruit keeps o however the gripper turns).
 React      after Grasp, let d(t) = |p_T - c|.  From t_0 = max(palm visible, Grasp)
            with d_0 = d(t_0): React when d_0 - d(t) > react_motion_threshold with
            t - t_0 <= react_time_bound.  Before the palm is visible (human phase
@@ -83,7 +85,7 @@ class MonitorConfig:
     lift_height: float = 0.05            # above the rest height (the paper's 5 cm)
     hold_radius: float = 0.06            # TCP to target centre while held
     hold_duration: float = 1.0           # lifted and held this long: Grasp
-    drop_distance: float = 0.10          # target this far from the TCP, unreleased: drop
+    drop_distance: float = 0.04          # target moved this far in the gripper, unreleased: drop
     react_motion_threshold: float = 0.05  # TCP closer to the palm by this: started moving
     react_time_bound: float = 5.0        # after the palm became visible (or Grasp, if later)
     release_width_increase: float = 0.015  # opening beyond the narrowest hold width
@@ -115,9 +117,6 @@ class MonitorConfig:
             if not getattr(self, low) < getattr(self, high):
                 raise ValueError(f"MonitorConfig.{low} ({getattr(self, low)}) must be below "
                                  f"{high} ({getattr(self, high)})")
-        if self.drop_distance <= self.hold_radius:
-            raise ValueError(f"MonitorConfig.drop_distance ({self.drop_distance}) must exceed "
-                             f"hold_radius ({self.hold_radius})")
 
 
 @dc.dataclass
@@ -154,6 +153,7 @@ class EpisodeMetrics:
     handover_time: float | None = None   # resting confirmed
     # tracking
     lifted: bool = False                 # target has been lifted while held
+    lift_offset: list | None = None      # target in the TCP frame at the lift
     held_now: bool = False
     hold_start: float | None = None
     max_width: float = 0.0
@@ -175,6 +175,7 @@ class EpisodeMetrics:
 @dc.dataclass
 class _Sample:
     t: float
+    X_WT: RigidTransform
     tcp: np.ndarray
     fruits: dict
     width: float
@@ -273,9 +274,9 @@ class EpisodeMonitor(LeafSystem):
 
     def _sample(self, context) -> _Sample:
         poses = self._required(context, "body_poses")
-        tcp = (poses[self._tcp_body] @ self._X_BT).translation()
+        X_WT = poses[self._tcp_body] @ self._X_BT
         fruits = {name: poses[i].translation() for name, i in self._fruit_bodies.items()}
-        return _Sample(t=context.get_time(), tcp=tcp, fruits=fruits,
+        return _Sample(t=context.get_time(), X_WT=X_WT, tcp=X_WT.translation(), fruits=fruits,
                        width=float(self._required(context, "gripper_width")[0]),
                        phase=HumanPhase(self._required(context, "human_phase")),
                        palm=self._required(context, "palm"),
@@ -361,12 +362,14 @@ class EpisodeMonitor(LeafSystem):
         lifted = p[2] >= self._rest_height[self._target] + c.lift_height
         held = distance <= c.hold_radius and lifted and m.release_time is None
         m.held_now = held
+        offset = s.X_WT.inverse() @ p
         if held and not m.lifted:
-            m.lifted = True
+            m.lifted, m.lift_offset = True, offset.tolist()
             m.min_width_since_lift = s.width
         if m.close_time is not None and not m.lifted and s.t - m.close_time > c.grasp_lift_timeout:
             m.raise_flag("grasp_miss", s.t)
-        if m.lifted and m.release_time is None and distance > c.drop_distance:
+        slipped = m.lifted and np.linalg.norm(offset - m.lift_offset) > c.drop_distance
+        if slipped and m.release_time is None:
             m.raise_flag("drop", s.t)
         if m.grasp:
             return

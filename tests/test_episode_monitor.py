@@ -6,13 +6,14 @@ phase and palm.  Human contact comes from real contacts in a tiny plant.
 """
 
 import dataclasses as dc
+import json
 
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
                               AddRigidHydroelasticProperties, Box, ProximityProperties, Sphere)
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import (AddMultibodyPlant, ContactResults, CoulombFriction,
                                      MultibodyPlantConfig)
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
@@ -97,9 +98,10 @@ class ScriptedEpisode:
         self.snapshots = []
         self.samples = 0
 
-    def poses(self, tcp, fruits):
+    def poses(self, tcp, fruits, R_WT=None):
         poses = list(self.base_poses)
-        poses[self.tcp_body] = RigidTransform(np.asarray(tcp, float)) @ self.X_TB
+        X_WT = RigidTransform(R_WT or RotationMatrix(), np.asarray(tcp, float))
+        poses[self.tcp_body] = X_WT @ self.X_TB
         for name, rest in self.rest.items():
             index = int(self.plant.GetBodyByName(name).index())
             poses[index] = RigidTransform(np.asarray(fruits.get(name, rest), float))
@@ -113,7 +115,7 @@ class ScriptedEpisode:
             sample = script(t)
             phase = sample["phase"]
             monitor.GetInputPort("body_poses").FixValue(
-                context, self.poses(sample["tcp"], sample["fruits"]))
+                context, self.poses(sample["tcp"], sample["fruits"], sample.get("R_WT")))
             monitor.GetInputPort("gripper_width").FixValue(context, [sample["width"]])
             monitor.GetInputPort("human_phase").FixValue(context, phase)
             monitor.GetInputPort("palm").FixValue(context, PalmState(
@@ -161,6 +163,7 @@ def test_successful_episode_reaches_every_stage_in_order(station):
     assert events["handover_time"] == pytest.approx(events["rest_start_time"] + 1.0, abs=PERIOD)
     assert timings["policy_compute_time"] is None
     assert episode.output("object_on_palm") == 1.0
+    assert json.loads(json.dumps(results)) == results
 
 
 def test_robot_has_object_while_the_confirmed_grasp_holds(station):
@@ -204,18 +207,21 @@ def test_closing_without_lifting_is_a_grasp_miss(station):
                                                                            abs=1.5 * PERIOD)
 
 
-def test_fruit_leaving_the_closed_gripper_is_a_drop(station):
+@pytest.mark.parametrize("drop_at, grasped", [(3.2, False), (4.5, True)])
+def test_fruit_leaving_the_closed_gripper_is_a_drop(station, drop_at, grasped):
+    """Grasp is confirmed at 3.75 s; the arm still goes to the palm after the drop,
+    which counts as React only when the Grasp stage was reached."""
     def dropped(t):
         sample = successful(t)
-        if t >= 4.5:
+        if t >= drop_at:
             sample["fruits"] = {"peach": PEACH}  # fell back onto the table
         return sample
 
     episode = ScriptedEpisode(*station)
     results = episode.run(dropped, 11.0)
-    assert results["stages"]["grasp"]            # confirmed at 3.75 s, before the drop
-    assert results["flags"]["drop"] and not results["flags"]["premature_release"]
-    assert not results["stages"]["handover"] and results["failure"] == "drop"
+    assert results["stages"] == dict(identify=True, grasp=grasped, react=grasped, handover=False)
+    assert raised_flags(results) == {"drop", "timeout"} and results["failure"] == "drop"
+    assert results["events"]["flag_times"]["drop"] == pytest.approx(drop_at, abs=PERIOD)
 
 
 def test_moving_to_the_palm_before_it_opens_is_premature(station):
@@ -236,6 +242,44 @@ def test_moving_to_the_palm_before_it_opens_is_premature(station):
     assert raised_flags(results) == {"premature_move", "timeout"}
     assert episode.metrics().rested_on_palm     # delivered, but React had already failed
     assert 4.0 < results["events"]["flag_times"]["premature_move"] < 4.5
+
+
+def test_turning_the_gripper_with_the_fruit_is_not_a_drop(station):
+    """Held 4.5 cm out along the TCP x axis and pitched 70 degrees: the fruit moves
+    5 cm in world relative to the TCP, but not in the gripper."""
+    offset = np.array([0.045, 0.0, 0.0])
+
+    def turning(t):
+        R_WT = RotationMatrix(RollPitchYaw(0.0, float(lerp(t, 4.0, 5.0, [0.0], [1.22])[0]), 0.0))
+        tcp = lerp(t, 0.0, 1.0, HOME, PEACH - offset) if t < 2.5 else \
+            lerp(t, 2.5, 3.0, PEACH - offset, LIFTED - offset)
+        peach = PEACH if t < 2.5 else tcp + R_WT @ offset
+        width = float(lerp(t, 2.0, 2.5, [OPEN], [CLOSED])[0])
+        return dict(tcp=tcp, R_WT=R_WT, width=width, phase=HumanPhase.LOWERED,
+                    fruits={"peach": peach})
+
+    episode = ScriptedEpisode(*station)
+    results = episode.run(turning, 6.0)
+    assert results["stages"]["grasp"] and not results["flags"]["drop"]
+    assert np.linalg.norm(turning(6.0)["fruits"]["peach"] - (LIFTED - offset) - offset) > 0.05
+
+
+@pytest.mark.parametrize("after_release", [
+    lambda t: ON_PALM + [0.03 * np.sin(2 * np.pi * t), 0, 0],   # rolls about, ~0.2 m/s
+    lambda t: ON_PALM + [0.10, 0, -0.05],                       # rolled off the palm
+])
+def test_fruit_that_does_not_settle_on_the_palm_is_no_handover(station, after_release):
+    def unsettled(t):
+        sample = successful(t)
+        if t >= 9.3:
+            sample["fruits"] = {"peach": after_release(t)}
+        return sample
+
+    episode = ScriptedEpisode(*station)
+    results = episode.run(unsettled, 12.0)
+    assert results["stages"] == dict(identify=True, grasp=True, react=True, handover=False)
+    assert raised_flags(results) == {"timeout"}
+    assert episode.output("object_on_palm") == 0.0
 
 
 def release_over_table(t):
@@ -259,12 +303,19 @@ def release_beside_palm(t):
     return sample
 
 
-@pytest.mark.parametrize("script", [release_over_table, release_beside_palm])
-def test_release_before_the_palm_or_outside_the_zone_is_premature(station, script):
+def release_above_closed_palm(t):
+    """Delivers and releases in the zone 1.5 s before the palm opens at 6.5 s."""
+    return successful(t + 4.5 if t >= 4.0 else t) | {"phase": human_phase(t)}
+
+
+@pytest.mark.parametrize("script, also", [(release_over_table, set()),
+                                          (release_beside_palm, set()),
+                                          (release_above_closed_palm, {"premature_move"})])
+def test_release_before_the_palm_or_outside_the_zone_is_premature(station, script, also):
     episode = ScriptedEpisode(*station)
     results = episode.run(script, 11.0)
-    assert raised_flags(results) == {"premature_release", "timeout"}
-    assert not results["stages"]["handover"] and not results["flags"]["drop"]
+    assert raised_flags(results) == {"premature_release", "timeout"} | also
+    assert not results["stages"]["handover"] and not episode.metrics().rested_on_palm
     assert results["events"]["release_time"] is not None
 
 
