@@ -23,4 +23,4 @@ head_camera: {width: 640, height: 480, fov_y_deg: 73.51, rate_hz: 10.0}
 wrist_camera: {width: 320, height: 240, fov_y_deg: 58.0, rate_hz: 10.0}
 time_step: 0.005
 control_period: 0.01
-duration: 25.0
+duration: 30.0

@@ -15,4 +15,4 @@ human:
   participant: seen
   pointing_hand_position: [1.10, -0.20, 1.00]
   handover_palm_position: [0.90, -0.38, 0.94]
-duration: 25.0
+duration: 30.0

@@ -18,17 +18,17 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from pydrake.systems.primitives import MatrixGain
-
 from give_drake.chunk_smoother_system import ChunkSmootherSystem
 from give_drake.human_actor import HumanActor
+from give_drake.human_for_safety import TrueHumanForSafety
+from give_drake.safety_filter_system import SafetyFilterSystem
 from give_drake.policy_system import PolicySystem
 from planning.robot_model import ArmModel
 from give_drake.image_recorder import ImageRecorder
 from give_drake.robot_command import RobotCommandMux, RobotStateDemux
 from give_drake.scenario import Scenario
 from give_drake.scenario import FRUIT_REST_HEIGHT
-from give_drake.station import (MakeGiveStation, home_positions,
+from give_drake.station import (MakeGiveStation, participant_for, home_positions,
                                 robot_joint_names, station_plant)
 
 
@@ -81,11 +81,30 @@ def _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux
                                       ChunkSmootherSystem(ArmModel("right"), scenario.smoother))
     builder.Connect(policy.GetOutputPort("action_chunk"), smoother.GetInputPort("action_chunk"))
     builder.Connect(demux.GetOutputPort("arm_state"), smoother.GetInputPort("arm_state"))
-    select_qv = builder.AddNamedSystem("select_qv", MatrixGain(np.eye(12, 18)))
-    builder.Connect(smoother.GetOutputPort("arm_command"), select_qv.get_input_port())
-    builder.Connect(select_qv.get_output_port(), mux.GetInputPort("arm_desired_state"))
-    builder.Connect(smoother.GetOutputPort("gripper_command"), mux.GetInputPort("gripper_width"))
+    _add_safety_filter(builder, scenario, station, plant, actor, demux, mux, smoother)
     return policy
+
+
+def _add_safety_filter(builder, scenario, station, plant, actor, demux, mux, smoother):
+    """ChunkSmoother -> SafetyFilter -> RobotCommandMux, with the human's truth
+    (perception off) telling the filter where the hand, forearm and palm are."""
+    human = plant.GetModelInstanceByName("human")
+    truth = builder.AddNamedSystem("human_for_safety", TrueHumanForSafety(
+        plant, human, participant_for(scenario).hand_scale))
+    builder.Connect(station.GetOutputPort("body_poses"), truth.GetInputPort("body_poses"))
+    builder.Connect(actor.GetOutputPort("palm"), truth.GetInputPort("palm"))
+    builder.Connect(demux.GetOutputPort("gripper_width"), truth.GetInputPort("gripper_width"))
+    safety = builder.AddNamedSystem("safety_filter",
+                                    SafetyFilterSystem(ArmModel("right"), scenario.safety))
+    builder.Connect(smoother.GetOutputPort("arm_command"), safety.GetInputPort("arm_command"))
+    builder.Connect(smoother.GetOutputPort("gripper_command"), safety.GetInputPort("gripper_command"))
+    builder.Connect(demux.GetOutputPort("arm_state"), safety.GetInputPort("arm_state"))
+    builder.Connect(demux.GetOutputPort("gripper_width"), safety.GetInputPort("gripper_state"))
+    for port in ("human_points", "palm", "delivering"):
+        builder.Connect(truth.GetOutputPort(port), safety.GetInputPort(port))
+    builder.Connect(safety.GetOutputPort("arm_desired_state"), mux.GetInputPort("arm_desired_state"))
+    builder.Connect(safety.GetOutputPort("gripper_desired"), mux.GetInputPort("gripper_width"))
+    return safety
 
 
 def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = None) -> GiveDiagram:

@@ -56,6 +56,7 @@ class ExpertConfig:
     open_duration: float = 0.4
     release_hold: float = 1.0
     retreat: list[float] = dc.field(default_factory=lambda: [-0.12, 0.0, 0.10])
+    tracking_tolerance: float = 0.10   # m: the plan's clock stops while the TCP is further off
 
 
 class ExpertStage(IntEnum):
@@ -82,29 +83,58 @@ class ExpertBackend:
     def reset(self) -> None:
         self.stage = ExpertStage.WAIT
         self.timeline: Timeline | None = None
+        self._clock = 0.0                  # time along the current timeline
+        self._last_time: float | None = None
         self._pointing_since: float | None = None
         self._palm_since: float | None = None
 
     # --- decisions -------------------------------------------------------------
     def act(self, obs) -> ActionChunk:
         phase = HumanPhase(int(obs.human_phase or 0))
+        self._advance_clock(obs)
         if self.stage == ExpertStage.WAIT and self._stable(phase == HumanPhase.POINTING,
                                                             obs.time, "_pointing_since",
                                                             self.config.decision_delay):
-            self.timeline = self._plan_grasp(obs)
+            self._start(self._plan_grasp(obs), obs.time)
             self.stage = ExpertStage.GRASP
-        elif self.stage == ExpertStage.GRASP and obs.time >= self.timeline.end_time:
+        elif self.stage == ExpertStage.GRASP and self._clock >= self.timeline.end_time:
             self.stage = ExpertStage.HOLD
         if self.stage == ExpertStage.HOLD and self._stable(
                 phase in (HumanPhase.PALM_OPEN, HumanPhase.DONE) and obs.palm is not None
                 and obs.palm.is_open, obs.time, "_palm_since", self.config.reaction_delay):
-            self.timeline = self._plan_delivery(obs)
+            self._start(self._plan_delivery(obs), obs.time)
             self.stage = ExpertStage.DELIVER
-        elif self.stage == ExpertStage.DELIVER and obs.time >= self.timeline.end_time:
+        elif self.stage == ExpertStage.DELIVER and self._clock >= self.timeline.end_time:
             self.stage = ExpertStage.DONE
         if self.timeline is None:
             return ActionChunk.empty(obs.time)
-        return self._sample(self.timeline, obs.time)
+        return self._sample(self.timeline, self._clock, obs.time)
+
+    def _start(self, timeline: Timeline, t: float) -> None:
+        self.timeline = timeline
+        self._clock = t
+
+    def _advance_clock(self, obs) -> None:
+        """Advance the plan's clock to where the arm actually is on the plan.
+
+        The clock moves forward by at most the elapsed time, to the latest plan
+        time in that window whose TCP is (within 5 mm) closest to the measured
+        TCP.  While the arm follows the plan this is real time less the tracking
+        lag; when the safety filter slows the arm (a person close by) the clock
+        slows with it, so the plan never runs ahead -- in particular the gripper
+        opens only once the fruit is where the plan releases it.
+        """
+        dt = 0.0 if self._last_time is None else obs.time - self._last_time
+        self._last_time = obs.time
+        if self.timeline is None or dt <= 0:
+            return
+        actual = self.arm.tcp_pose(obs.arm_q).translation
+        candidates = self._clock + np.linspace(0.0, dt, 11)
+        errors = np.array([np.linalg.norm(
+            self.arm.tcp_pose(self.timeline.q_at(t)).translation - actual) for t in candidates])
+        if errors.min() > self.config.tracking_tolerance:
+            return                                  # far off the plan: wait for the arm
+        self._clock = float(candidates[errors <= errors.min() + 0.005][-1])
 
     def _stable(self, condition: bool, t: float, attr: str, delay: float) -> bool:
         if not condition:
@@ -124,7 +154,12 @@ class ExpertBackend:
         q0 = obs.arm_q
         p0 = self.arm.tcp_pose(q0)
         timeline = Timeline(obs.time, q0, GRIPPER_MAX_WIDTH)
-        approach = lifted_path(p0.translation, p0.rotation, pre, GRASP_ROTATION, pre[2])
+        # Out in front first, then across: going straight across from the home
+        # pose sweeps the gripper past the chest (the safety filter's self
+        # clearance would stop it there).
+        forward = np.array([max(pre[0], p0.translation[0]), p0.translation[1], p0.translation[2]])
+        approach = (cartesian_path(p0.translation, p0.rotation, forward, GRASP_ROTATION)
+                    + lifted_path(forward, GRASP_ROTATION, pre, GRASP_ROTATION, pre[2]))
         timeline.add_motion(ik_path(self.ik, approach, q0), self.limits, "approach")
         descend = lifted_path(pre, GRASP_ROTATION, grasp, GRASP_ROTATION, pre[2])
         timeline.add_motion(ik_path(self.ik, descend, timeline.final_q), self.limits, "descend")
@@ -142,10 +177,11 @@ class ExpertBackend:
         release = palm + [0, 0, c.release_height]
         above = palm + [0, 0, c.transit_height]
         timeline = Timeline(obs.time, start_q, 0.0)
-        # Straight to above the palm, turning the gripper on the way: the lifted
-        # fruit is already clear of the table, and the arm cannot rise much
-        # higher with the gripper pointing straight down.
-        carry = cartesian_path(start.translation, start.rotation, above, HANDOVER_ROTATION)
+        # Up (turning the gripper to the release pitch on the way), across at
+        # the transit height, then down: the fruit comes from above the palm and
+        # the arm stays clear of the fingers, which point toward the robot.
+        carry = lifted_path(start.translation, start.rotation, above, HANDOVER_ROTATION,
+                            above[2], turn_while_rising=True)
         timeline.add_motion(ik_path(self.ik, carry, start_q), self.limits, "carry")
         lower = lifted_path(above, HANDOVER_ROTATION, release, HANDOVER_ROTATION, above[2])
         timeline.add_motion(ik_path(self.ik, lower, timeline.final_q), self.limits, "lower")
@@ -156,8 +192,8 @@ class ExpertBackend:
         timeline.add_motion(ik_path(self.ik, retreat, timeline.final_q), self.limits, "retreat")
         return timeline
 
-    def _sample(self, timeline: Timeline, t: float) -> ActionChunk:
-        times = t + self.policy.step * np.arange(self.policy.horizon)
+    def _sample(self, timeline: Timeline, clock: float, t: float) -> ActionChunk:
+        times = clock + self.policy.step * np.arange(self.policy.horizon)
         poses = [self.arm.tcp_pose(timeline.q_at(tk)) for tk in times]
         return ActionChunk(start_time=t, step=self.policy.step,
                            tcp_positions=np.array([p.translation for p in poses]),

@@ -24,6 +24,7 @@ from give_drake.expert_policy import ExpertConfig
 from give_drake.human_actor import HumanActorConfig
 from give_drake.policy_system import PolicyConfig
 from planning.chunk_smoother import ChunkSmootherConfig
+from planning.safety import SafetyFilterConfig
 
 FRUITS = ("peach", "mango", "carrot")
 # Height of each fruit's centre above the table when resting (m): peach sphere
@@ -96,6 +97,7 @@ class Scenario:
     policy: PolicyConfig = dc.field(default_factory=PolicyConfig)
     expert: ExpertConfig = dc.field(default_factory=ExpertConfig)
     smoother: ChunkSmootherConfig = dc.field(default_factory=ChunkSmootherConfig)
+    safety: SafetyFilterConfig = dc.field(default_factory=SafetyFilterConfig)
     head_camera: CameraConfig = dc.field(default_factory=CameraConfig)
     wrist_camera: CameraConfig = dc.field(
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))

@@ -116,17 +116,20 @@ def cartesian_path(p0, R0, p1, R1, spacing: float = 0.02, min_points: int = 3):
     return [((1 - s) * p0 + s * p1, R0 @ pin.exp3(s * w)) for s in np.linspace(0, 1, n)[1:]]
 
 
-def lifted_path(p0, R0, p1, R1, clearance_z: float, spacing: float = 0.02):
-    """Rise to ``clearance_z`` above the start, travel at that height while
-    turning, descend onto the goal: the gripper never drops below the higher of
-    the two end heights except on the final descent."""
+def lifted_path(p0, R0, p1, R1, clearance_z: float, spacing: float = 0.02,
+                turn_while_rising: bool = False):
+    """Rise to ``clearance_z`` above the start, travel at that height, descend
+    onto the goal: the gripper never drops below the higher of the two end
+    heights except on the final descent.  The rotation turns from R0 to R1
+    during the travel (or during the rise, with ``turn_while_rising``)."""
     z = max(clearance_z, p0[2], p1[2])
     up = np.array([p0[0], p0[1], z])
     over = np.array([p1[0], p1[1], z])
+    R_up = R1 if turn_while_rising else R0
     poses = []
     if z - p0[2] > 1e-3:
-        poses += cartesian_path(p0, R0, up, R0, spacing)
-    poses += cartesian_path(up, R0, over, R1, spacing)
+        poses += cartesian_path(p0, R0, up, R_up, spacing)
+    poses += cartesian_path(up, R_up, over, R1, spacing)
     if z - p1[2] > 1e-3:
         poses += cartesian_path(over, R1, p1, R1, spacing)
     return poses
