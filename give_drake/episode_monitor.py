@@ -38,7 +38,8 @@ Flags also: ``human_contact`` (any point-pair or hydroelastic contact between a
 robot and a human geometry), ``safety_stop`` / ``policy_error`` (input >= 0.5
 at a sample), ``timeout`` (no Handover when ``results`` is asked; every failed
 episode has it, ``failure`` names the earliest flag instead).  Events between
-samples are missed, so keep update_period well below the motions' time scales.
+samples are missed, so keep update_period well below the motions' time scales;
+a discrete plant's contact results are those of its last step (sampled ports).
 
 Ports
   inputs   body_poses (AbstractValue list[RigidTransform], the plant's body poses),
@@ -53,8 +54,6 @@ Ports
   -- the two vector outputs feed HumanActor's inputs of the same names.
 """
 
-# No `from __future__ import annotations`: MonitorConfig is loaded with
-# yaml_load_typed, which needs the field types as real types.
 import copy
 import dataclasses as dc
 import math
@@ -66,57 +65,13 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
 from give_drake.human_actor import HumanPhase, PalmState
+from give_drake.monitor_config import MonitorConfig
 from give_drake.scenario import FRUIT_REST_HEIGHT, Scenario
 
 PALM_VISIBLE = (HumanPhase.PALM_OPEN, HumanPhase.DONE)
 STAGES = ("identify", "grasp", "react", "handover")
 FLAGS = ("wrong_target", "grasp_miss", "drop", "premature_move", "premature_release",
          "human_contact", "safety_stop", "policy_error")
-
-
-@dc.dataclass
-class MonitorConfig:
-    """Thresholds of the staged metrics (m, s, m/s); see the module docstring."""
-
-    update_period: float = 0.02
-    approach_radius: float = 0.05        # TCP to fruit centre: "approached" (Identify)
-    close_width_drop: float = 0.01       # width below the widest seen: gripper closed
-    grasp_lift_timeout: float = 4.0      # first close at the target -> lift, else grasp_miss
-    lift_height: float = 0.05            # above the rest height (the paper's 5 cm)
-    hold_radius: float = 0.06            # TCP to target centre while held
-    hold_duration: float = 1.0           # lifted and held this long: Grasp
-    drop_distance: float = 0.04          # target moved this far in the gripper, unreleased: drop
-    react_motion_threshold: float = 0.05  # TCP closer to the palm by this: started moving
-    react_time_bound: float = 5.0        # after the palm became visible (or Grasp, if later)
-    release_width_increase: float = 0.015  # opening beyond the narrowest hold width
-    release_zone_radius: float = 0.08    # release zone: cylinder over the palm centre
-    release_zone_min_height: float = 0.0   # fruit centre above the palm surface
-    release_zone_max_height: float = 0.15
-    palm_footprint_radius: float = 0.06  # resting: fruit centre within this of the palm axis
-    rest_min_height: float = -0.01
-    rest_max_height: float = 0.08
-    rest_max_speed: float = 0.05
-    rest_duration: float = 1.0
-    signal_threshold: float = 0.5        # safety_stop / policy_error inputs
-    tcp_frame: str = "right_gripper_tcp"
-    robot_model: str = "r1_lite"
-    human_model: str = "human"
-
-    def validate(self) -> None:
-        positive = ("update_period", "approach_radius", "close_width_drop", "grasp_lift_timeout",
-                    "lift_height", "hold_radius", "hold_duration", "drop_distance",
-                    "react_motion_threshold", "react_time_bound", "release_width_increase",
-                    "release_zone_radius", "palm_footprint_radius", "rest_max_speed",
-                    "rest_duration")
-        for name in positive:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value > 0):
-                raise ValueError(f"MonitorConfig.{name} must be > 0, got {value}")
-        for low, high in (("release_zone_min_height", "release_zone_max_height"),
-                          ("rest_min_height", "rest_max_height")):
-            if not getattr(self, low) < getattr(self, high):
-                raise ValueError(f"MonitorConfig.{low} ({getattr(self, low)}) must be below "
-                                 f"{high} ({getattr(self, high)})")
 
 
 @dc.dataclass
@@ -165,6 +120,17 @@ class EpisodeMetrics:
     last_time: float = 0.0
     compute_times: list = dc.field(default_factory=list)
     last_compute_time: float | None = None
+
+    def __deepcopy__(self, memo):
+        """Fields are scalars or flat containers of scalars; Drake copies the
+        abstract state at every update, so a generic deepcopy would dominate."""
+        clone = copy.copy(self)
+        clone.flag_times = dict(self.flag_times)
+        clone.compute_times = list(self.compute_times)
+        for name in ("lift_offset", "previous_target"):
+            value = getattr(self, name)
+            setattr(clone, name, None if value is None else list(value))
+        return clone
 
     def raise_flag(self, name: str, t: float) -> None:
         if not getattr(self, name):
@@ -230,7 +196,8 @@ class EpisodeMonitor(LeafSystem):
             raise ValueError(f"EpisodeMonitor: the plant has no model instance '{c.robot_model}'")
         robot = plant.GetModelInstanceByName(c.robot_model)
         if not plant.HasFrameNamed(c.tcp_frame, robot):
-            raise ValueError(f"EpisodeMonitor: model '{c.robot_model}' has no frame '{c.tcp_frame}'")
+            raise ValueError(f"EpisodeMonitor: model '{c.robot_model}' has no frame "
+                             f"'{c.tcp_frame}'")
         frame = plant.GetFrameByName(c.tcp_frame, robot)
         self._tcp_body = int(frame.body().index())
         self._X_BT = frame.GetFixedPoseInBodyFrame()
@@ -421,7 +388,8 @@ class EpisodeMonitor(LeafSystem):
         p = s.fruits[self._target]
         r, h = _palm_coordinates(p, s.palm)
         dt = s.t - m.previous_time if m.previous_time is not None else 0.0
-        speed = float(np.linalg.norm(p - np.asarray(m.previous_target)) / dt) if dt > 0 else math.inf
+        moved = float(np.linalg.norm(p - np.asarray(m.previous_target))) if dt > 0 else 0.0
+        speed = moved / dt if dt > 0 else math.inf
         resting = (r <= c.palm_footprint_radius and c.rest_min_height <= h <= c.rest_max_height
                    and speed <= c.rest_max_speed)
         if not resting:

@@ -88,7 +88,8 @@ class ScriptedEpisode:
         self.context = self.monitor.CreateDefaultContext()
         self.simulator = Simulator(self.monitor, self.context)
         self.plant = plant
-        self.base_poses = list(plant.get_body_poses_output_port().Eval(plant.CreateDefaultContext()))
+        default_context = plant.CreateDefaultContext()
+        self.base_poses = list(plant.get_body_poses_output_port().Eval(default_context))
         frame = plant.GetFrameByName("right_gripper_tcp")
         self.tcp_body = int(frame.body().index())
         self.X_TB = frame.GetFixedPoseInBodyFrame().inverse()
@@ -172,6 +173,18 @@ def test_robot_has_object_while_the_confirmed_grasp_holds(station):
     assert episode.output("robot_has_object") == 1.0 and episode.output("object_on_palm") == 0.0
     episode.run(successful, 9.5)                 # after the release
     assert episode.output("robot_has_object") == 0.0
+
+
+def test_metrics_output_is_a_copy_of_the_state(station):
+    episode = ScriptedEpisode(*station)
+    episode.run(successful, 1.0)
+    snapshot = episode.metrics()
+    snapshot.flag_times["wrong_target"] = 0.5
+    snapshot.compute_times.append(0.1)
+    snapshot.identify = True
+    episode.run(successful, 1.2)
+    state = episode.metrics()
+    assert state.flag_times == {} and state.compute_times == [] and not state.identify
 
 
 def test_wrong_target_blocks_every_later_stage(station):
@@ -440,16 +453,19 @@ def test_monitor_connects_to_the_station_ports(station):
         pointing_hand_position_W=np.array(scenario.human.pointing_hand_position),
         target_position_W=target_position(scenario),
         handover_palm_position_W=np.array(scenario.human.handover_palm_position)))
-    demux = builder.AddSystem(RobotStateDemux(robot_joint_names(plant, plant.GetModelInstanceByName("r1_lite"))))
+    robot = plant.GetModelInstanceByName("r1_lite")
+    demux = builder.AddSystem(RobotStateDemux(robot_joint_names(plant, robot)))
     monitor = builder.AddSystem(EpisodeMonitor(plant, scenario))
-    builder.Connect(actor.GetOutputPort("human_desired_state"), st.GetInputPort("human_desired_state"))
-    builder.Connect(st.GetOutputPort("robot_state"), demux.GetInputPort("robot_state"))
-    for source, port in ((st, "body_poses"), (st, "contact_results"), (demux, "gripper_width")):
-        builder.Connect(source.GetOutputPort(port), monitor.GetInputPort(port))
-    builder.Connect(actor.GetOutputPort("phase"), monitor.GetInputPort("human_phase"))
-    builder.Connect(actor.GetOutputPort("palm"), monitor.GetInputPort("palm"))
-    builder.Connect(monitor.GetOutputPort("robot_has_object"), actor.GetInputPort("robot_has_object"))
-    builder.Connect(monitor.GetOutputPort("object_on_palm"), actor.GetInputPort("object_on_palm"))
+    wires = [(st, "robot_state", demux, "robot_state"),
+             (actor, "human_desired_state", st, "human_desired_state"),
+             (st, "body_poses", monitor, "body_poses"),
+             (st, "contact_results", monitor, "contact_results"),
+             (demux, "gripper_width", monitor, "gripper_width"),
+             (actor, "phase", monitor, "human_phase"), (actor, "palm", monitor, "palm"),
+             (monitor, "robot_has_object", actor, "robot_has_object"),
+             (monitor, "object_on_palm", actor, "object_on_palm")]
+    for source, output, sink, input in wires:
+        builder.Connect(source.GetOutputPort(output), sink.GetInputPort(input))
     builder.ExportInput(st.GetInputPort("robot_desired_state"), "robot_desired_state")
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
