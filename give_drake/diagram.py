@@ -19,7 +19,9 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from give_drake.chunk_smoother_system import ChunkSmootherSystem
+from give_drake.episode_monitor import EpisodeMonitor
 from give_drake.human_actor import HumanActor
+from give_drake.safety_signals import SafetyStopSignal
 from give_drake.human_for_safety import TrueHumanForSafety
 from give_drake.safety_filter_system import SafetyFilterSystem
 from give_drake.policy_system import PolicySystem
@@ -41,6 +43,7 @@ class GiveDiagram:
     command_mux: object
     state_demux: object
     scenario: Scenario
+    monitor: object = None
     sinks: dict = dc.field(default_factory=dict)
 
     @property
@@ -49,7 +52,7 @@ class GiveDiagram:
 
     def episode_results(self, context) -> dict:
         """What the monitoring systems measured, for the episode record."""
-        return {}
+        return {"metrics": self.monitor.results(context)} if self.monitor else {}
 
     def close_recorders(self) -> None:
         for sink in self.sinks.values():
@@ -81,8 +84,30 @@ def _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux
                                       ChunkSmootherSystem(ArmModel("right"), scenario.smoother))
     builder.Connect(policy.GetOutputPort("action_chunk"), smoother.GetInputPort("action_chunk"))
     builder.Connect(demux.GetOutputPort("arm_state"), smoother.GetInputPort("arm_state"))
-    _add_safety_filter(builder, scenario, station, plant, actor, demux, mux, smoother)
-    return policy
+    safety = _add_safety_filter(builder, scenario, station, plant, actor, demux, mux, smoother)
+    return policy, safety
+
+
+def _add_monitor(builder, scenario, station, plant, actor, demux, policy, safety):
+    """EpisodeMonitor; it also tells the actor when the robot holds the fruit
+    and when the fruit rests on the palm."""
+    monitor = builder.AddNamedSystem("episode_monitor",
+                                     EpisodeMonitor(plant, scenario, scenario.monitor))
+    for port in ("body_poses", "contact_results"):
+        builder.Connect(station.GetOutputPort(port), monitor.GetInputPort(port))
+    builder.Connect(demux.GetOutputPort("gripper_width"), monitor.GetInputPort("gripper_width"))
+    builder.Connect(actor.GetOutputPort("phase"), monitor.GetInputPort("human_phase"))
+    builder.Connect(actor.GetOutputPort("palm"), monitor.GetInputPort("palm"))
+    for port in ("robot_has_object", "object_on_palm"):
+        builder.Connect(monitor.GetOutputPort(port), actor.GetInputPort(port))
+    if policy is not None:
+        for port in ("policy_error", "policy_compute_time"):
+            builder.Connect(policy.GetOutputPort(port), monitor.GetInputPort(port))
+    if safety is not None:
+        stop = builder.AddNamedSystem("safety_stop_signal", SafetyStopSignal())
+        builder.Connect(safety.GetOutputPort("diagnostics"), stop.GetInputPort("diagnostics"))
+        builder.Connect(stop.GetOutputPort("safety_stop"), monitor.GetInputPort("safety_stop"))
+    return monitor
 
 
 def _add_safety_filter(builder, scenario, station, plant, actor, demux, mux, smoother):
@@ -131,9 +156,11 @@ def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = N
                     station.GetInputPort("robot_desired_state"))
     demux = builder.AddNamedSystem("robot_state", RobotStateDemux(names))
     builder.Connect(station.GetOutputPort("robot_state"), demux.GetInputPort("robot_state"))
-    policy = None
+    policy = safety = None
     if scenario.policy.backend != "none":
-        policy = _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux)
+        policy, safety = _add_policy_and_control(builder, scenario, station, plant, actor,
+                                                 demux, mux)
+    monitor = _add_monitor(builder, scenario, station, plant, actor, demux, policy, safety)
 
     for port in ("head_rgb", "head_depth", "head_label", "wrist_rgb", "body_poses"):
         if station.HasOutputPort(port):
@@ -148,4 +175,4 @@ def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = N
         sinks[port] = sink
     diagram = builder.Build()
     diagram.set_name("give")
-    return GiveDiagram(diagram, station, plant, actor, mux, demux, scenario, sinks)
+    return GiveDiagram(diagram, station, plant, actor, mux, demux, scenario, monitor, sinks)

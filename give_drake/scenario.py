@@ -22,6 +22,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from give_drake.expert_policy import ExpertConfig
 from give_drake.human_actor import HumanActorConfig
+from give_drake.monitor_config import MonitorConfig
 from give_drake.policy_system import PolicyConfig
 from planning.chunk_smoother import ChunkSmootherConfig
 from planning.safety import SafetyFilterConfig
@@ -98,6 +99,7 @@ class Scenario:
     expert: ExpertConfig = dc.field(default_factory=ExpertConfig)
     smoother: ChunkSmootherConfig = dc.field(default_factory=ChunkSmootherConfig)
     safety: SafetyFilterConfig = dc.field(default_factory=SafetyFilterConfig)
+    monitor: MonitorConfig = dc.field(default_factory=MonitorConfig)
     head_camera: CameraConfig = dc.field(default_factory=CameraConfig)
     wrist_camera: CameraConfig = dc.field(
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
