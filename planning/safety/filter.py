@@ -99,14 +99,14 @@ class FilterMemory:
 class SafetyDiagnostics:
     active: tuple = ()                 # names of constraints with an active row
     relaxed: tuple = ()                # barriers relaxed to the reachable set
-    slack: float = 0.0                 # speed-separation excess, m/s
+    slack: float = 0.0                 # m/s the TCP may exceed the speed-separation limit
     solve_time: float = 0.0            # s, OSQP solve
     qp_time: float = 0.0               # s, OSQP update + solve through Python
     step_time: float = 0.0             # s, the whole step
     iterations: int = 0
     status: str = ""
     safe_stop_reason: str = ""         # "" when the QP's answer was used
-    fallback: str = ""                 # "no recovery" when the fallback QP was used
+    fallback: str = ""                 # set when the fallback QP was used
     resynced: bool = False
     holding: bool = False
     exempt: bool = False               # gripper/fruit exempt (release funnel)
@@ -141,9 +141,11 @@ class SafetyFilter:
             (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
             (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
             (lambda: SpeedSeparation(cfg.speed_separation), cfg.speed_separation.enabled))
-        self.constraints = self.box_constraints + [make() for make, on in optional if on]
+        self.row_constraints = [make() for make, on in optional if on]
+        self.constraints = self.box_constraints + self.row_constraints
         self.interlock = GripperInterlock(cfg.gripper_interlock)
-        self.num_rows = sum(c.num_rows for c in self.constraints) + 1      # + sigma >= 0
+        self.num_box_rows = NV if self.box_constraints else 0
+        self.num_rows = self.num_box_rows + sum(c.num_rows for c in self.row_constraints) + 1   # + sigma >= 0
         w = np.asarray(cfg.weights, dtype=float)
         ss = cfg.speed_separation
         self.p_diagonal = 2.0 * np.concatenate([w + cfg.regularization, [ss.slack_weight]])
@@ -276,17 +278,21 @@ class SafetyFilter:
         result = self.qp.solve(c, *self.assemble(state, context))
         fallback = ""
         if not result.accepted:
-            # Recoveries of several violated barriers can conflict; without
-            # them the arm at least makes nothing worse.
+            # Recoveries of several violated barriers can conflict: without
+            # them the arm at least makes nothing worse; and the speed limit
+            # may give way (sigma) to the hard constraints.
             context.recover = False
-            retry = self.qp.solve(c, *self.assemble(state, context))
+            context.cache.clear()
+            retry = self.qp.solve(c, *self.assemble(state, context, slack=True))
             retry.solve_time += result.solve_time
-            result, fallback = retry, "no recovery"
+            retry.iterations += result.iterations
+            result, fallback = retry, "no recovery, speed slack"
         self._last_result = result
         if not result.accepted:
             self._last_qp_reason = f"qp {result.status}"
             return None
         box_lo, box_hi = self.joint_box(state)
+        # OSQP meets the rows to ~eps; the joint limits are made exact.
         v = np.clip(result.x[:NV], box_lo, box_hi)
         gripper, blocked = self.interlock.apply(
             float(inputs.gripper_command), memory.gripper, context.holding,
@@ -295,26 +301,33 @@ class SafetyFilter:
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
 
-    def assemble(self, state: StepState, context: StepContext):
-        """Stack every constraint's rows, plus sigma >= 0."""
-        parts = [c.rows(state, context) for c in self.constraints]
+    def assemble(self, state: StepState, context: StepContext, slack: bool = False):
+        """One identity block with the intersected joint intervals (parallel
+        rows on the same joint slow ADMM down), every other constraint's rows,
+        and sigma >= 0."""
+        parts = [c.rows(state, context) for c in self.row_constraints]
+        if self.box_constraints:
+            box = np.zeros((NV, NX))
+            box[:, :NV] = np.eye(NV)
+            parts.insert(0, (box, *self.joint_box(state)))
         slack_row = np.zeros((1, NX))
         slack_row[0, SLACK] = 1.0
         A = np.vstack([p[0] for p in parts] + [slack_row])
         lo = np.concatenate([p[1] for p in parts] + [[0.0]])
-        hi = np.concatenate([p[2] for p in parts] + [[np.inf]])
+        hi = np.concatenate([p[2] for p in parts] + [[np.inf if slack else 0.0]])
         return A, lo, hi
 
     def joint_box(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        """Intersection of the joint-interval constraints' bounds."""
         lo, hi = np.full(NV, -np.inf), np.full(NV, np.inf)
-        for c in self.box_constraints:
-            b_lo, b_hi = c.bounds(state)
+        self._box_bounds = [c.bounds(state) for c in self.box_constraints]
+        for b_lo, b_hi in self._box_bounds:
             lo, hi = np.maximum(lo, b_lo), np.minimum(hi, b_hi)
         return lo, hi
 
     def _diagnostics(self, result, state, context, resynced, blocked) -> SafetyDiagnostics:
-        active, relaxed, row = [], [], 0
-        for c in self.constraints:
+        active, relaxed, row = self._active_box_constraints(result.y[:self.num_box_rows]), [], self.num_box_rows
+        for c in self.row_constraints:
             y = result.y[row:row + c.num_rows]
             if np.any(np.abs(y) > 1e-6):
                 active.append(c.name)
@@ -323,14 +336,27 @@ class SafetyFilter:
             row += c.num_rows
         speed = next((c for c in self.constraints if isinstance(c, SpeedSeparation)), None)
         above = next((c for c in self.constraints if isinstance(c, AbovePalm)), None)
+        excess = speed.last_excess if speed else 0.0
         return SafetyDiagnostics(
-            active=tuple(active), relaxed=tuple(relaxed), slack=float(max(result.x[SLACK], 0.0)),
+            active=tuple(active), relaxed=tuple(relaxed), slack=float(max(result.x[SLACK], 0.0) + excess),
             solve_time=result.solve_time, qp_time=result.wall_time, iterations=result.iterations,
             status=result.status, resynced=resynced, holding=context.holding,
             exempt=bool(np.any(context.exempt)), gripper_blocked=blocked,
             separation=speed.last_separation if speed else float("inf"),
             speed_limit=speed.last_limit if speed else float("inf"),
             above_palm_branch=above.branch if above else "")
+
+    def _active_box_constraints(self, y: np.ndarray) -> list:
+        """Joint-interval constraints whose bound is the one the active side uses."""
+        names = []
+        for c, (b_lo, b_hi) in zip(self.box_constraints, self._box_bounds):
+            merged_lo = np.max([b[0] for b in self._box_bounds], axis=0)
+            merged_hi = np.min([b[1] for b in self._box_bounds], axis=0)
+            upper = (y > 1e-6) & np.isclose(b_hi, merged_hi, rtol=0, atol=1e-9)
+            lower = (y < -1e-6) & np.isclose(b_lo, merged_lo, rtol=0, atol=1e-9)
+            if np.any(upper | lower):
+                names.append(c.name)
+        return names
 
     def _safe_stop(self, memory: FilterMemory, reason: str, resynced: bool, start: float):
         step = self.arm.limits.a_max * self.config.dt

@@ -27,13 +27,17 @@ INFEASIBLE = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_P
 
 @dataclass
 class OsqpConfig:
-    eps_abs: float = 1.0e-5
-    eps_rel: float = 1.0e-5
+    eps_abs: float = 1.0e-4
+    eps_rel: float = 1.0e-4
     max_iter: int = 1000
     check_termination: int = 5
     rho: float = 0.1
     adaptive_rho: bool = True
     polishing: bool = False
+    alpha: float = 1.6
+    scaling: int = 10
+    sigma: float = 1.0e-6
+    adaptive_rho_interval: int = 0
     accept_violation: float = 1.0e-4
 
 
@@ -70,7 +74,8 @@ class SafetyQp:
                           verbose=False, warm_starting=True, polishing=cfg.polishing,
                           eps_abs=cfg.eps_abs, eps_rel=cfg.eps_rel, max_iter=cfg.max_iter,
                           check_termination=cfg.check_termination, rho=cfg.rho,
-                          adaptive_rho=cfg.adaptive_rho)
+                          adaptive_rho=cfg.adaptive_rho, alpha=cfg.alpha, scaling=cfg.scaling,
+                          sigma=cfg.sigma, adaptive_rho_interval=cfg.adaptive_rho_interval)
 
     def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QpResult:
         if A.shape != (self.m, self.n) or len(lo) != self.m or len(hi) != self.m or len(c) != self.n:

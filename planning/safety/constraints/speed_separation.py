@@ -11,11 +11,15 @@ replaced by the polytope |c_i^T J_tcp v| <= rho for unit directions c_i
 with rho = v_max / R where R is the polytope's circumradius for rho = 1, so
 the polytope lies inside the ball (conservative).
 
-This is the filter's one soft constraint: each row carries the slack
-sigma >= 0 (|c_i^T J_tcp v| <= rho + sigma), penalised heavily in the cost.
-When the human closes in faster than the arm can decelerate, the QP stays
-feasible and sigma reports the excess speed; contact is still prevented by
-the hard HumanClearance barrier.
+When the human closes in, v_max(d) can fall faster than the arm can
+decelerate.  Each row's bound is therefore widened, where needed, to what the
+acceleration limit reaches: |c_i^T J_tcp v| may exceed rho only while
+decreasing by RELAX_FRACTION of the most it can in one step (the filter
+reports the largest such excess as ``slack``).  Each row also carries the
+slack variable sigma (|c_i^T J_tcp v| <= rho + sigma): the filter fixes
+sigma = 0 in its main QP and frees it (sigma >= 0, penalised in the cost) only
+in its fallback QP.  Contact itself is prevented by the hard HumanClearance
+barrier.
 """
 
 import itertools
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planning.safety.barrier import RELAX_FRACTION
 from planning.safety.constraints.base import NV, SLACK, Constraint, StepContext, StepState
 from planning.safety.constraints.human_clearance import human_distances
 
@@ -41,8 +46,8 @@ class SpeedSeparationConfig:
     d_stop: float = 0.10             # m
     v_cap: float = 1.0               # m/s
     directions: str = "axes_diagonals"
-    slack_weight: float = 1.0e2      # quadratic cost on sigma (larger slows OSQP down)
-    slack_linear_weight: float = 10.0
+    slack_weight: float = 20.0       # quadratic cost on sigma (fallback QP; larger slows OSQP)
+    slack_linear_weight: float = 1.0
 
 
 def polytope_circumradius(directions: np.ndarray) -> float:
@@ -85,6 +90,7 @@ class SpeedSeparation(Constraint):
         super().__init__(2 * len(self.directions))
         self.last_limit = self.config.v_cap
         self.last_separation = np.inf
+        self.last_excess = 0.0
 
     def rows(self, state: StepState, context: StepContext):
         A, lo, hi = self.free_rows()
@@ -92,7 +98,12 @@ class SpeedSeparation(Constraint):
         self.last_limit = speed_limit(self.last_separation, self.config)
         rho = self.last_limit * self.scale
         g = self.directions @ state.spheres.tcp_jacobian          # (D, 6)
+        now = g @ state.v_prev
+        reach = RELAX_FRACTION * (np.abs(g) @ (state.limits.a_max * state.dt))
+        upper, lower = np.maximum(rho, now - reach), np.minimum(-rho, now + reach)
+        self.relaxed = np.concatenate([upper > rho, lower < -rho])
+        self.last_excess = float(max(np.max(upper - rho), np.max(-rho - lower), 0.0))
         D = len(self.directions)
-        A[:D, :NV], A[:D, SLACK], hi[:D] = g, -1.0, rho
-        A[D:, :NV], A[D:, SLACK], lo[D:] = g, 1.0, -rho
+        A[:D, :NV], A[:D, SLACK], hi[:D] = g, -1.0, upper
+        A[D:, :NV], A[D:, SLACK], lo[D:] = g, 1.0, lower
         return A, lo, hi
