@@ -56,7 +56,7 @@ class ExpertConfig:
     open_duration: float = 0.4
     release_hold: float = 1.0
     retreat: list[float] = dc.field(default_factory=lambda: [-0.12, 0.0, 0.10])
-    tracking_tolerance: float = 0.10   # m: the plan's clock stops while the TCP is further off
+    tracking_tolerance: float = 0.05   # m: beyond this lag the plan's clock waits for the arm
 
 
 class ExpertStage(IntEnum):
@@ -115,14 +115,15 @@ class ExpertBackend:
         self._clock = t
 
     def _advance_clock(self, obs) -> None:
-        """Advance the plan's clock to where the arm actually is on the plan.
+        """Advance the plan's clock with time, but never far ahead of the arm.
 
-        The clock moves forward by at most the elapsed time, to the latest plan
-        time in that window whose TCP is (within 5 mm) closest to the measured
-        TCP.  While the arm follows the plan this is real time less the tracking
-        lag; when the safety filter slows the arm (a person close by) the clock
-        slows with it, so the plan never runs ahead -- in particular the gripper
-        opens only once the fruit is where the plan releases it.
+        While the measured TCP is within ``tracking_tolerance`` of where the plan
+        will be after this step, the clock runs with simulated time.  When the
+        safety filter has slowed the arm (a person close by) the clock moves
+        only to the latest plan time in the step whose TCP is (within 5 mm)
+        closest to the measured TCP -- so the plan never runs ahead, and in
+        particular the gripper opens only once the fruit is where the plan
+        releases it.
         """
         dt = 0.0 if self._last_time is None else obs.time - self._last_time
         self._last_time = obs.time
@@ -132,9 +133,10 @@ class ExpertBackend:
         candidates = self._clock + np.linspace(0.0, dt, 11)
         errors = np.array([np.linalg.norm(
             self.arm.tcp_pose(self.timeline.q_at(t)).translation - actual) for t in candidates])
-        if errors.min() > self.config.tracking_tolerance:
-            return                                  # far off the plan: wait for the arm
-        self._clock = float(candidates[errors <= errors.min() + 0.005][-1])
+        if errors[-1] <= self.config.tracking_tolerance:
+            self._clock = float(candidates[-1])
+        else:
+            self._clock = float(candidates[errors <= errors.min() + 0.005][-1])
 
     def _stable(self, condition: bool, t: float, attr: str, delay: float) -> bool:
         if not condition:
