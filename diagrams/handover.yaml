@@ -18,7 +18,7 @@ target: peach
 human:
   participant: seen
   pointing_hand_position: [1.10, -0.15, 1.00]
-  handover_palm_position: [0.90, -0.38, 0.94]
+  handover_palm_position: [0.92, -0.30, 0.94]
 head_camera: {width: 640, height: 480, fov_y_deg: 73.51, rate_hz: 10.0}
 wrist_camera: {width: 320, height: 240, fov_y_deg: 58.0, rate_hz: 10.0}
 time_step: 0.005

@@ -14,5 +14,5 @@ target: mango
 human:
   participant: seen
   pointing_hand_position: [1.10, -0.20, 1.00]
-  handover_palm_position: [0.90, -0.38, 0.94]
+  handover_palm_position: [0.92, -0.30, 0.94]
 duration: 30.0

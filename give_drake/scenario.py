@@ -60,7 +60,7 @@ class HumanConfig:
     participant: str = "seen"            # a name from participants_file
     participants_file: str = "participants.yaml"   # relative to diagrams/
     pointing_hand_position: list[float] = dc.field(default_factory=lambda: [1.10, -0.15, 1.00])
-    handover_palm_position: list[float] = dc.field(default_factory=lambda: [0.90, -0.38, 0.94])
+    handover_palm_position: list[float] = dc.field(default_factory=lambda: [0.92, -0.30, 0.94])
     far_hand: bool = False
 
 
