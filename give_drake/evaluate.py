@@ -303,20 +303,22 @@ def run_local(jobs: list[Job], workers: int):
     if workers == 1:
         yield from run_in_process(jobs)
         return
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                             initializer=_single_thread_worker) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                               initializer=_single_thread_worker)
+    finished = False
+    try:
         pending = {pool.submit(run_job, dc.asdict(job)): job for job in jobs}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    job = pending.pop(future)
-                    error = future.exception()
-                    yield (job, None, f"{type(error).__name__}: {error}") if error else (
-                        job, future.result(), None)
-        finally:
-            for future in pending:
-                future.cancel()
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                job = pending.pop(future)
+                error = future.exception()
+                yield (job, None, f"{type(error).__name__}: {error}") if error else (
+                    job, future.result(), None)
+        finished = True
+    finally:
+        # Interrupted: drop queued episodes and don't wait for the running ones.
+        pool.shutdown(wait=finished, cancel_futures=True)
 
 
 def run_ray(jobs: list[Job], workers: int, address: str | None):
@@ -520,16 +522,20 @@ def build_suite(args: argparse.Namespace) -> Suite:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    out_dir = args.out or default_out_dir()
     try:
         suite = build_suite(args)
         jobs = suite_jobs(suite, args.blocks.split(",") if args.blocks else None)
         baseline = baseline_rate(args.baseline)
-        out_dir = args.out or default_out_dir()
         outcome = run_sweep(suite, jobs, out_dir, args.workers, args.executor, args.ray_address,
                             baseline, progress=not args.no_progress)
     except EvaluateError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished episodes are in {out_dir / 'episodes'}; "
+              "run the same command again to resume", file=sys.stderr)
+        return 130
     records, run = outcome["records"], outcome["run"]
     handover = report.stage_rates(records)["handover"]
     print(f"{len(records)} episodes ({run['episodes_resumed']} resumed, {run['episodes_run']} run, "

@@ -4,7 +4,8 @@
 
 Input is a list of episode records (``give_drake.episode.run_trial`` plus the
 ``block`` and ``worker_wall_s`` that ``give_drake.evaluate`` adds).  A record's
-``metrics`` holds the paper's four staged outcomes, the failure flags and the
+``metrics`` (``EpisodeMonitor.results``: ``stages``, ``flags``, ``failure``,
+``timings``) holds the paper's four staged outcomes, the failure flags and the
 timings; every lookup tolerates missing keys, so an episode without metrics (or
 one that failed to run, with ``error``) counts as a failure at every stage.
 
@@ -91,19 +92,36 @@ def method_of(record: dict) -> str:
 
 
 def metrics_of(record: dict) -> dict:
+    """The monitor's results: under ``metrics``, or merged into the record itself."""
     metrics = record.get("metrics")
-    return metrics if isinstance(metrics, dict) else {}
+    if isinstance(metrics, dict):
+        return metrics
+    return record if isinstance(record.get("stages"), dict) else {}
 
 
 def staged_outcomes(record: dict) -> dict[str, bool]:
     """Cumulative stage outcomes: a stage passes only if every earlier one did."""
     metrics = metrics_of(record)
+    stages = metrics.get("stages")
+    stages = stages if isinstance(stages, dict) else metrics
     passed = True
     outcomes = {}
     for stage in STAGES:
-        passed = passed and bool(metrics.get(stage, False))
+        passed = passed and bool(stages.get(stage, False))
         outcomes[stage] = passed
     return outcomes
+
+
+def first_failure(record: dict) -> str:
+    """Why the episode failed: the monitor's earliest flag, or ``handover`` on success."""
+    if record.get("error"):
+        return EVALUATION_ERROR
+    metrics = metrics_of(record)
+    if not metrics:
+        return NO_METRICS
+    if staged_outcomes(record)["handover"]:
+        return "handover"
+    return str(metrics.get("failure") or "unknown")
 
 
 def failure_flags(record: dict) -> dict[str, bool]:
@@ -202,28 +220,44 @@ def participant_table(records: list[dict], splits: dict[str, str] | None = None)
 
 
 def _timing_values(records: list[dict]) -> dict[str, list[float]]:
-    """Samples per timing component; policy compute is per chunk over all episodes."""
-    values = {"policy": [], "grasp": [], "handover": [], "wall": [], "rtf": [], "worker": []}
+    """Samples per timing component, one per episode that has it."""
+    values = {key: [] for key, *_ in TIMING_ROWS}
     for record in records:
         timings = metrics_of(record).get("timings") or {}
-        compute = timings.get("policy_compute_s")
-        if isinstance(compute, list):
-            values["policy"] += [float(c) for c in compute]
-        elif isinstance(compute, (int, float)):
-            values["policy"].append(float(compute))
-        for key, name in (("grasp", "time_to_grasp_s"), ("handover", "time_to_handover_s")):
-            if isinstance(timings.get(name), (int, float)):
+        for key, name in (("grasp", "time_to_grasp"), ("react", "time_to_react"),
+                          ("handover", "time_to_handover")):
+            if _is_number(timings.get(name)):
                 values[key].append(float(timings[name]))
-        for key, name in (("wall", "wall_time_s"), ("rtf", "real_time_factor"),
-                          ("worker", "worker_wall_s")):
-            if isinstance(record.get(name), (int, float)):
+        for key, name in (("wall", "wall_time_s"), ("worker", "worker_wall_s"),
+                          ("rtf", "real_time_factor")):
+            if _is_number(record.get(name)):
                 values[key].append(float(record[name]))
     return values
 
 
-TIMING_ROWS = (("policy", "Policy compute per chunk (ms)", 1000.0),
-               ("grasp", "Time to grasp (s, sim)", 1.0),
-               ("handover", "Time to handover (s, sim)", 1.0),
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def policy_compute_cell(records: list[dict]) -> str:
+    """Mean policy compute time per chunk over all chunks (episode means weighted by
+    their chunk counts) and the slowest chunk, from ``timings.policy_compute_time``
+    = {chunks, mean_s, max_s}."""
+    chunks, total, slowest = 0, 0.0, 0.0
+    for record in records:
+        compute = (metrics_of(record).get("timings") or {}).get("policy_compute_time")
+        if isinstance(compute, dict) and compute.get("chunks"):
+            chunks += int(compute["chunks"])
+            total += float(compute["mean_s"]) * int(compute["chunks"])
+            slowest = max(slowest, float(compute.get("max_s", compute["mean_s"])))
+    if not chunks:
+        return "-"
+    return f"{1000 * total / chunks:.3g} (max {1000 * slowest:.3g}; {chunks} chunks)"
+
+
+TIMING_ROWS = (("grasp", "Time to grasp (s, sim)", 1.0),
+               ("react", "Time to react after the palm (s, sim)", 1.0),
+               ("handover", "Time to handover after the palm (s, sim)", 1.0),
                ("wall", "Episode wall time, simulation (s)", 1.0),
                ("worker", "Episode wall time, build + simulation (s)", 1.0),
                ("rtf", "Real-time factor (sim s / wall s)", 1.0))
@@ -238,12 +272,24 @@ def mean_std(samples: list[float], scale: float = 1.0) -> str:
 
 
 def timing_table(records: list[dict]) -> str:
-    """Paper Table 6 analogue: mean ± std per component and method."""
-    by_method = {m: _timing_values(g) for m, g in group_by(records, method_of).items()}
-    header = ["Component"] + list(by_method)
-    rows = [[title] + [mean_std(v[key], scale) for v in by_method.values()]
-            for key, title, scale in TIMING_ROWS]
+    """Paper Table 6 analogue: mean ± std (n episodes) per component and method."""
+    methods = group_by(records, method_of)
+    by_method = {m: _timing_values(g) for m, g in methods.items()}
+    header = ["Component"] + list(methods)
+    rows = [["Policy compute per chunk (ms)"] + [policy_compute_cell(g) for g in methods.values()]]
+    rows += [[title] + [mean_std(v[key], scale) for v in by_method.values()]
+             for key, title, scale in TIMING_ROWS]
     return markdown_table(header, rows)
+
+
+def first_failure_table(records: list[dict]) -> str:
+    """Episodes per outcome: ``handover`` (success) or the earliest failure flag."""
+    reasons = sorted({first_failure(r) for r in records}, key=lambda n: (n != "handover", n))
+    rows = []
+    for method, group in group_by(records, method_of).items():
+        counts = [first_failure(r) for r in group]
+        rows.append([method] + [f"{counts.count(n)}/{len(group)}" for n in reasons])
+    return markdown_table(["Method"] + reasons, rows)
 
 
 def failure_flag_table(records: list[dict]) -> str:
@@ -391,7 +437,8 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
             lambda rs: location_object_table(rs, "grasp"))
     section("Identify per participant", "participant", lambda rs: participant_table(rs, splits))
     section("Timing per component", "timing", timing_table)
-    section("Failure flags", "flags", failure_flag_table)
+    section("Failure flags (episodes with the flag raised)", "flags", failure_flag_table)
+    section("Outcome (success, or the earliest failure flag)", "flags", first_failure_table)
     parts.extend(["", "## Sweep throughput", "", throughput_table(runs or []), "",
                   "Plots: staged_success.png, identify_by_participant.png.", ""])
     return "\n".join(parts)

@@ -15,11 +15,17 @@ from give_drake import evaluate
 from give_drake.evaluate import SUITES_DIR, load_suite, suite_jobs
 
 SHORT = ["--trials", "2", "--duration", "2", "--no-progress"]
-VOLATILE = {"wall_time_s", "real_time_factor", "worker_wall_s"}   # differ between runs
+# Wall-clock measurements differ between runs; everything else must not.
+VOLATILE = {"wall_time_s", "real_time_factor", "worker_wall_s", "mean_s", "max_s"}
 
 
-def stable_part(record: dict) -> dict:
-    return {k: v for k, v in record.items() if k not in VOLATILE}
+def stable_part(value):
+    """The record without its wall-clock timings (policy compute keeps its chunk count)."""
+    if isinstance(value, dict):
+        return {k: stable_part(v) for k, v in value.items() if k not in VOLATILE}
+    if isinstance(value, list):
+        return [stable_part(v) for v in value]
+    return value
 
 
 def results(out_dir) -> list[dict]:
@@ -60,7 +66,7 @@ def test_same_command_twice_gives_identical_results(sweep_dir, tmp_path):
     assert evaluate.main(SHORT + ["--workers", "2", "--out", str(tmp_path)]) == 0
     first, second = results(sweep_dir), results(tmp_path)
     assert [stable_part(r) for r in first] == [stable_part(r) for r in second]
-    assert [r.get("metrics") for r in first] == [r.get("metrics") for r in second]
+    assert all("stages" in r["metrics"] for r in first)
 
 
 def test_interrupted_sweep_resumes_from_written_episodes(sweep_dir, tmp_path):

@@ -11,9 +11,11 @@ from give_drake.report import Rate, wilson_interval
 
 def make_record(policy="expert", setting=1, location="A", target="peach", participant="seen",
                 stages=(True, True, True, True), flags=None, timings=None, far_hand=False):
-    metrics = dict(zip(report.STAGES, stages))
-    metrics["flags"] = flags or {}
-    metrics["timings"] = timings or {}
+    # The shape of EpisodeMonitor.results.
+    metrics = {"stages": dict(zip(report.STAGES, stages)), "flags": flags or {},
+               "failure": None if all(stages) else next(
+                   (k for k, v in (flags or {}).items() if v), "timeout"),
+               "timings": timings or {}}
     trial = {"setting": setting, "target": target, "location": location,
              "participant": participant, "policy": policy, "seed": 0, "far_hand": far_hand}
     return {"trial": trial, "trial_key": f"{policy}-{setting}-{location}-{target}-{participant}",
@@ -71,11 +73,22 @@ def test_staged_outcomes_are_cumulative():
                                               "react": False, "handover": False}
 
 
+def test_metrics_may_be_flat_or_merged_into_the_record():
+    flat = {"trial": {"policy": "p"}, "metrics": {"identify": True, "grasp": True,
+                                                  "react": False, "handover": False}}
+    merged = {"trial": {"policy": "p"}, "stages": {"identify": True, "grasp": False},
+              "flags": {"grasp_miss": True}, "failure": "grasp_miss"}
+    assert [report.staged_outcomes(flat)[s] for s in report.STAGES] == [True, True, False, False]
+    assert [report.staged_outcomes(merged)[s] for s in report.STAGES] == [True] + [False] * 3
+    assert report.failure_flags(merged) == {"grasp_miss": True}
+    assert report.first_failure(merged) == "grasp_miss"
+
+
 def test_missing_metrics_count_as_failures_and_are_flagged():
     no_metrics = {"trial": {"policy": "expert", "setting": 1}, "trial_key": "x"}
     errored = {"trial": {"policy": "expert"}, "trial_key": "y", "error": "RuntimeError: boom"}
     partial = make_record()
-    del partial["metrics"]["react"]
+    del partial["metrics"]["stages"]["react"]
     assert not any(report.staged_outcomes(no_metrics).values())
     assert report.staged_outcomes(partial)["grasp"] and not report.staged_outcomes(partial)["react"]
     assert report.failure_flags(no_metrics) == {report.NO_METRICS: True}
@@ -142,15 +155,31 @@ def test_participant_table_orders_seen_first():
 
 
 def test_timing_table_means_and_per_chunk_compute():
-    records = [make_record(timings={"policy_compute_s": [0.01, 0.03], "time_to_grasp_s": 4.0,
-                                    "time_to_handover_s": 9.0}),
-               make_record(timings={"policy_compute_s": 0.02, "time_to_grasp_s": 6.0,
-                                    "time_to_handover_s": None})]
+    records = [make_record(timings={"policy_compute_time": {"chunks": 3, "mean_s": 0.010,
+                                                            "max_s": 0.030},
+                                    "time_to_grasp": 4.0, "time_to_handover": 9.0}),
+               make_record(timings={"policy_compute_time": {"chunks": 1, "mean_s": 0.050,
+                                                            "max_s": 0.050},
+                                    "time_to_grasp": 6.0, "time_to_handover": None}),
+               make_record(timings={"policy_compute_time": None})]
     table = report.timing_table(records)
-    assert "| Policy compute per chunk (ms) | 20 ± 10 (n=3) |" in table
+    # (3 x 10 ms + 1 x 50 ms) / 4 chunks = 20 ms.
+    assert "| Policy compute per chunk (ms) | 20 (max 50; 4 chunks) |" in table
     assert "| Time to grasp (s, sim) | 5 ± 1.4 (n=2) |" in table
-    assert "| Time to handover (s, sim) | 9 ± 0 (n=1) |" in table
-    assert "| Real-time factor (sim s / wall s) | 2 ± 0 (n=2) |" in table
+    assert "| Time to handover after the palm (s, sim) | 9 ± 0 (n=1) |" in table
+    assert "| Time to react after the palm (s, sim) | - |" in table
+    assert "| Real-time factor (sim s / wall s) | 2 ± 0 (n=3) |" in table
+
+
+def test_first_failure_table_counts_outcomes():
+    records = [make_record(), make_record(stages=(False,) * 4, flags={"wrong_target": True}),
+               make_record(stages=(True, False, False, False), flags={"grasp_miss": True}),
+               make_record(stages=(True, False, False, False), flags={"grasp_miss": True}),
+               {"trial": {"policy": "expert"}, "trial_key": "z", "error": "boom"}]
+    table = report.first_failure_table(records)
+    assert table.splitlines()[0] == ("| Method | handover | evaluation_error | grasp_miss "
+                                     "| wrong_target |")
+    assert "| expert | 1/5 | 1/5 | 2/5 | 1/5 |" in table
 
 
 def test_failure_flag_table_counts_raised_flags():
