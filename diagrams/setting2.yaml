@@ -16,3 +16,6 @@ human:
   pointing_hand_position: [1.10, -0.20, 1.00]
   handover_palm_position: [0.92, -0.30, 0.94]
 duration: 30.0
+prompt:
+  backend: rules
+  trigger_gestures: [pointing, open_palm]

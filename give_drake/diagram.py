@@ -17,10 +17,14 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraInfo
 
 from give_drake.chunk_smoother_system import ChunkSmootherSystem
 from give_drake.episode_monitor import EpisodeMonitor
+from give_drake.hand_gesture_system import HandGestureSystem
 from give_drake.human_actor import HumanActor
+from give_drake.semantic_intent_system import SemanticIntentSystem
+from give_drake.visual_prompt_system import VisualPromptSystem
 from give_drake.safety_signals import SafetyStopSignal
 from give_drake.human_for_safety import TrueHumanForSafety
 from give_drake.safety_filter_system import SafetyFilterSystem
@@ -68,16 +72,55 @@ def target_position(scenario: Scenario) -> np.ndarray:
     return np.array([x, y, scenario.table.height + FRUIT_REST_HEIGHT[placement.name]])
 
 
-def _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux):
-    """PolicySystem -> ChunkSmootherSystem -> RobotCommandMux."""
+def head_camera_pose_and_info(scenario, plant):
+    """X_WC of the head camera (the torso never moves) and its CameraInfo."""
+    X_WC = plant.GetFrameByName("camera_head_left_link").CalcPoseInWorld(
+        plant.CreateDefaultContext())
+    cam = scenario.head_camera
+    return X_WC, CameraInfo(cam.width, cam.height, np.radians(cam.fov_y_deg))
+
+
+def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
+    """head camera -> HandGestureSystem -> VisualPromptSystem (VGP) and
+    SemanticIntentSystem (SIP); returns the ports the policy reads."""
+    X_WC, info = head_camera_pose_and_info(scenario, plant)
+    human = plant.GetModelInstanceByName("human")
+    hand = builder.AddNamedSystem("hand_gesture", HandGestureSystem(
+        scenario.perception, X_WC, info, plant=plant, human_instance=human))
+    builder.Connect(station.GetOutputPort("head_rgb"), hand.GetInputPort("rgb_image"))
+    builder.Connect(station.GetOutputPort("head_depth"), hand.GetInputPort("depth_image"))
+    builder.Connect(station.GetOutputPort("body_poses"), hand.GetInputPort("body_poses"))
+    vgp = builder.AddNamedSystem("visual_prompt", VisualPromptSystem(scenario.vgp, info, X_WC))
+    builder.Connect(station.GetOutputPort("head_rgb"), vgp.GetInputPort("rgb_image"))
+    builder.Connect(station.GetOutputPort("head_depth"), vgp.GetInputPort("depth_image"))
+    builder.Connect(hand.GetOutputPort("hand_observation"), vgp.GetInputPort("hand_observation"))
+    sip = builder.AddNamedSystem("semantic_intent", SemanticIntentSystem(scenario.prompt))
+    builder.Connect(hand.GetOutputPort("hand_observation"), sip.GetInputPort("hand_observation"))
+    builder.Connect(station.GetOutputPort("head_rgb"), sip.GetInputPort("rgb_image"))
+    builder.Connect(vgp.GetOutputPort("augmented_image"), sip.GetInputPort("augmented_image"))
+    builder.Connect(vgp.GetOutputPort("ray_endpoint_px"), sip.GetInputPort("ray_endpoint_px"))
+    ports = {"hand_observation": hand.GetOutputPort("hand_observation"),
+             "augmented_image": vgp.GetOutputPort("augmented_image"),
+             "ray_endpoint_px": vgp.GetOutputPort("ray_endpoint_px"),
+             "ray_hit_W": vgp.GetOutputPort("ray_hit_W"),
+             "instruction": sip.GetOutputPort("instruction"),
+             "semantic_state": sip.GetOutputPort("semantic_state")}
+    for name, port in ports.items():
+        builder.ExportOutput(port, name)
+    return ports
+
+
+def _add_policy_and_control(builder, scenario, station, plant, actor, demux, mux, prompt):
+    """PolicySystem -> ChunkSmootherSystem -> SafetyFilterSystem -> RobotCommandMux."""
     policy = builder.AddNamedSystem("policy", PolicySystem(plant, scenario, scenario.policy))
     builder.Connect(demux.GetOutputPort("arm_state"), policy.GetInputPort("arm_state"))
     builder.Connect(demux.GetOutputPort("state14"), policy.GetInputPort("robot_state"))
     builder.Connect(station.GetOutputPort("body_poses"), policy.GetInputPort("body_poses"))
     builder.Connect(actor.GetOutputPort("phase"), policy.GetInputPort("human_phase"))
     builder.Connect(actor.GetOutputPort("palm"), policy.GetInputPort("palm"))
-    if station.HasOutputPort("head_rgb"):
-        builder.Connect(station.GetOutputPort("head_rgb"), policy.GetInputPort("augmented_image"))
+    if prompt:
+        builder.Connect(prompt["augmented_image"], policy.GetInputPort("augmented_image"))
+        builder.Connect(prompt["instruction"], policy.GetInputPort("instruction"))
     if station.HasOutputPort("wrist_rgb"):
         builder.Connect(station.GetOutputPort("wrist_rgb"), policy.GetInputPort("wrist_image"))
     smoother = builder.AddNamedSystem("chunk_smoother",
@@ -156,10 +199,12 @@ def MakeGiveDiagram(scenario: Scenario, meshcat=None, recorders: dict | None = N
                     station.GetInputPort("robot_desired_state"))
     demux = builder.AddNamedSystem("robot_state", RobotStateDemux(names))
     builder.Connect(station.GetOutputPort("robot_state"), demux.GetInputPort("robot_state"))
+    prompt = _add_perception_and_prompt(builder, scenario, station, plant) \
+        if scenario.head_camera.enabled else {}
     policy = safety = None
     if scenario.policy.backend != "none":
         policy, safety = _add_policy_and_control(builder, scenario, station, plant, actor,
-                                                 demux, mux)
+                                                 demux, mux, prompt)
     monitor = _add_monitor(builder, scenario, station, plant, actor, demux, policy, safety)
 
     for port in ("head_rgb", "head_depth", "head_label", "wrist_rgb", "body_poses"):

@@ -21,7 +21,10 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from give_drake.expert_policy import ExpertConfig
+from give_drake.hand_gesture_system import PerceptionConfig
 from give_drake.human_actor import HumanActorConfig
+from give_drake.sip.config import PromptConfig
+from give_drake.vgp import VgpConfig
 from give_drake.monitor_config import MonitorConfig
 from give_drake.policy_system import PolicyConfig
 from planning.chunk_smoother import ChunkSmootherConfig
@@ -95,6 +98,9 @@ class Scenario:
     target: str = "peach"
     human: HumanConfig = dc.field(default_factory=HumanConfig)
     human_actor: HumanActorConfig = dc.field(default_factory=HumanActorConfig)
+    perception: PerceptionConfig = dc.field(default_factory=PerceptionConfig)
+    vgp: VgpConfig = dc.field(default_factory=VgpConfig)
+    prompt: PromptConfig = dc.field(default_factory=PromptConfig)
     policy: PolicyConfig = dc.field(default_factory=PolicyConfig)
     expert: ExpertConfig = dc.field(default_factory=ExpertConfig)
     smoother: ChunkSmootherConfig = dc.field(default_factory=ChunkSmootherConfig)
