@@ -24,6 +24,8 @@ wrist_camera: {width: 320, height: 240, fov_y_deg: 58.0, rate_hz: 10.0}
 time_step: 0.005
 control_period: 0.01
 duration: 30.0
+perception:
+  backend: oracle   # until models/hand_net.pt is trained (python -m give_drake.train_hand)
 prompt:
   backend: rules
   # The task's two phases (paper 3.3): pointing starts phase 1, the open palm phase 2.

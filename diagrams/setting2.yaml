@@ -16,6 +16,8 @@ human:
   pointing_hand_position: [1.10, -0.20, 1.00]
   handover_palm_position: [0.92, -0.30, 0.94]
 duration: 30.0
+perception:
+  backend: oracle   # until models/hand_net.pt is trained (python -m give_drake.train_hand)
 prompt:
   backend: rules
   trigger_gestures: [pointing, open_palm]
