@@ -152,21 +152,31 @@ def bench_pink_comparison(steps: int = 600) -> dict:
             d = dist[np.arange(len(j)), j] - s.radii - radii[j]
             return d, np.einsum("mi,mij->mj", n, s.jacobians)
 
-    model = arm.model
+    model = pin.Model(arm.model)
+    model.lowerPositionLimit, model.upperPositionLimit = arm.limits.q_min.copy(), arm.limits.q_max.copy()
     model.velocityLimit = arm.limits.v_max.copy()
     limits = [ConfigurationLimit(model, config_limit_gain=0.5), VelocityLimit(model),
               AccelerationLimit(model, arm.limits.a_max.copy())]
     posture = PostureTask(cost=1.0)
     barrier = HumanSphereBarrier()
     configuration = pink.Configuration(model, model.createData(), arm.q_home.copy())
-    pink_times, pink_q = [], arm.q_home.copy()
-    for k in range(steps):
+    from pink.exceptions import NoSolutionFound
+
+    def reference(k):        # kept inside the limits: pink has no safe-stop of its own
         ref = _reference(arm, k)
-        v_ref = filt.reference_velocity(pink_q, ref)
+        ref[:6] = np.clip(ref[:6], arm.limits.q_min + 0.05, arm.limits.q_max - 0.05)
+        return ref
+
+    pink_times, pink_q, pink_failures = [], arm.q_home.copy(), 0
+    for k in range(steps):
+        v_ref = filt.reference_velocity(pink_q, reference(k))
         start = time.perf_counter()
         posture.set_target(pink_q + v_ref * DT)
-        v = pink.solve_ik(configuration, [posture], DT, solver="osqp", limits=limits,
-                          barriers=[barrier], safety_break=False)
+        try:
+            v = pink.solve_ik(configuration, [posture], DT, solver="osqp", limits=limits,
+                              barriers=[barrier], safety_break=False)
+        except NoSolutionFound:
+            v, pink_failures = np.zeros(6), pink_failures + 1
         pink_times.append(time.perf_counter() - start)
         configuration.integrate_inplace(v, DT)
         pink_q = configuration.q.copy()
@@ -178,12 +188,12 @@ def bench_pink_comparison(steps: int = 600) -> dict:
     ours = []
     for k in range(steps):
         mem = filt.memory
-        out = filt.step(FilterInputs(_reference(arm, k), np.concatenate([mem.q, mem.v]), 0.0, 0.0,
+        out = filt.step(FilterInputs(reference(k), np.concatenate([mem.q, mem.v]), 0.0, 0.0,
                                      HumanPoints(points, radii, True, k * DT)))
         ours.append(out.diagnostics.step_time)
     pink_stats, our_stats = _stats(pink_times), _stats(ours)
     return {"available": True, "pink_version": pink.__version__, "steps": steps,
-            "pink_step": pink_stats, "filter_step": our_stats,
+            "pink_step": pink_stats, "pink_failures": pink_failures, "filter_step": our_stats,
             "median_ratio_pink_over_filter": pink_stats["median_us"] / our_stats["median_us"]}
 
 

@@ -82,6 +82,11 @@ class SafetyQp:
             raise ValueError(f"SafetyQp: expected A {(self.m, self.n)}, lo/hi ({self.m},), c ({self.n},); "
                              f"got A {A.shape}, lo {np.shape(lo)}, hi {np.shape(hi)}, c {np.shape(c)}")
         start = time.perf_counter()
+        crossed = np.nonzero(lo > hi)[0]
+        if len(crossed):      # e.g. joint intervals with no common point: no QP to solve
+            return QpResult(np.full(self.n, np.nan), np.zeros(self.m), False,
+                            f"crossed bounds on row {int(crossed[0])}", 0, 0.0,
+                            time.perf_counter() - start, np.inf)
         if self.solver is None:
             self._setup(c, A, lo, hi)
         else:

@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from planning.robot_model import ArmModel
+from planning.safety import FilterInputs, HumanPoints, PalmState, SafetyFilter, SafetyFilterConfig
+from planning.safety.constraints.gripper_interlock import GripperInterlock, GripperInterlockConfig, is_holding
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ArmModel()
+
+
+def test_holding_is_delivering_or_squeezing():
+    cfg = GripperInterlockConfig()
+    assert is_holding(0.0, 0.06, False, cfg)            # closed on a fruit
+    assert not is_holding(0.0, 0.002, False, cfg)       # closed on nothing
+    assert not is_holding(0.1, 0.1, False, cfg)         # open
+    assert is_holding(0.1, 0.1, True, cfg)
+
+
+def test_interlock_rule():
+    lock = GripperInterlock(GripperInterlockConfig())
+    assert lock.apply(0.1, 0.0, holding=True, release_allowed=False) == (0.0, True)
+    assert lock.apply(0.1, 0.0, holding=True, release_allowed=True) == (0.1, False)
+    assert lock.apply(0.1, 0.0, holding=False, release_allowed=False) == (0.1, False)
+    assert lock.apply(0.0, 0.05, holding=True, release_allowed=False) == (0.0, False)     # closing is fine
+    assert lock.apply(0.5, 0.0, holding=False, release_allowed=False) == (0.1, False)     # clipped
+    off = GripperInterlock(GripperInterlockConfig(enabled=False))
+    assert off.apply(0.1, 0.0, holding=True, release_allowed=False) == (0.1, False)
+
+
+def release_step(arm, palm, enabled=True):
+    cfg = SafetyFilterConfig()
+    cfg.gripper_interlock.enabled = enabled
+    filt = SafetyFilter(arm, cfg)
+    filt.reset(arm.q_home, gripper=0.0)
+    q = arm.q_home
+    return filt.step(FilterInputs(np.r_[q, np.zeros(12)], np.r_[q, np.zeros(6)], 0.1, 0.06,
+                                  HumanPoints(), palm, 1.0))
+
+
+def test_release_only_over_an_open_palm(arm):
+    tcp = arm.tcp_pose(arm.q_home).translation
+    in_funnel = release_step(arm, PalmState(tcp - [0, 0, 0.12], UP, True, True))
+    assert in_funnel.gripper == 0.1 and not in_funnel.diagnostics.gripper_blocked
+    closed_palm = release_step(arm, PalmState(tcp - [0, 0, 0.12], UP, False, True))
+    assert closed_palm.gripper == 0.0 and closed_palm.diagnostics.gripper_blocked
+    beside = release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True))
+    assert beside.gripper == 0.0
+    assert release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True), enabled=False).gripper == 0.1

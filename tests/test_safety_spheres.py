@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from planning.robot_model import ArmModel
+from planning.safety.spheres import ARM_SPHERES, GROUPS, RobotSpheres, SphereSpec, resampled_spheres
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ArmModel()
+
+
+def test_jacobians_match_finite_differences(arm):
+    spheres = RobotSpheres(arm)
+    q = arm.q_home + np.array([0.2, -0.1, -0.3, 0.2, 0.4, -0.5])
+    v = np.random.default_rng(0).normal(size=6)
+    e = 1e-7
+    a, b = spheres.evaluate(q), spheres.evaluate(q + e * v)
+    assert (b.centres - a.centres) / e == pytest.approx(a.jacobians @ v, abs=1e-5)
+    assert (b.tcp_position - a.tcp_position) / e == pytest.approx(a.tcp_jacobian @ v, abs=1e-5)
+
+
+def test_table_covers_arm_gripper_and_fruit(arm):
+    spheres = RobotSpheres(arm, fruit_radius=0.04)
+    assert set(spheres.groups) == set(GROUPS)
+    s = spheres.evaluate(arm.q_home)
+    fruit = np.nonzero(spheres.groups == "fruit")[0][0]
+    assert s.centres[fruit] == pytest.approx(arm.tcp_pose(arm.q_home).translation)
+    assert spheres.radii[fruit] == 0.04
+    # Consecutive arm spheres overlap or nearly touch: no gaps along the chain.
+    arm_idx = np.nonzero(spheres.groups == "arm")[0]
+    gaps = [np.linalg.norm(s.centres[i] - s.centres[j]) - spheres.radii[i] - spheres.radii[j]
+            for i, j in zip(arm_idx[:-1], arm_idx[1:])]
+    assert max(gaps) < 0.02
+
+
+def test_bad_tables_are_rejected(arm):
+    with pytest.raises(ValueError, match="lacks"):
+        RobotSpheres(arm, (SphereSpec("x", "no_such_link", (0, 0, 0), 0.1, "arm"),))
+    with pytest.raises(ValueError, match="group"):
+        RobotSpheres(arm, (SphereSpec("x", "arm_link2", (0, 0, 0), 0.1, "torso"),))
+
+
+@pytest.mark.parametrize("count", [8, 32, 128])
+def test_resampled_tables_have_the_requested_size(arm, count):
+    specs = resampled_spheres(count)
+    assert len(specs) == count and len(RobotSpheres(arm, specs)) == count
