@@ -4,6 +4,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 DEMO_OUT ?= runs/demo
+# MediaPipe Hands for the `mediapipe` perception backend (and its test): the newest
+# wheel that still carries the hand models and installs beside numpy 2.
+MEDIAPIPE := mediapipe==0.10.14 absl-py attrs flatbuffers "protobuf>=4.25.3,<5"
 
 .PHONY: demo test install bench models diagram clean
 
@@ -12,7 +15,8 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[test]"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[test,bench]"
+	$(PY) -m pip install --quiet --no-deps $(MEDIAPIPE)
 	touch $(STAMP)
 
 install: $(STAMP)
