@@ -27,23 +27,18 @@ def bench_station(duration: float = 20.0) -> dict:
     from give_drake.diagram import MakeGiveDiagram
     from give_drake.scenario import load_scenario
 
-    scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
-    give = MakeGiveDiagram(scenario)
-    simulator = Simulator(give.diagram)
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
+    def timed_episode(cameras: bool):
+        scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
+        scenario.head_camera.enabled = scenario.wrist_camera.enabled = cameras
+        give = MakeGiveDiagram(scenario)
+        simulator = Simulator(give.diagram)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        return give, time.perf_counter() - start
 
-    no_cam = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
-    no_cam.head_camera.enabled = no_cam.wrist_camera.enabled = False
-    give_nc = MakeGiveDiagram(no_cam)
-    sim_nc = Simulator(give_nc.diagram)
-    sim_nc.Initialize()
-    start = time.perf_counter()
-    sim_nc.AdvanceTo(duration)
-    wall_physics = time.perf_counter() - start
-
+    give, wall = timed_episode(cameras=True)
+    _, wall_physics = timed_episode(cameras=False)
     frame_times = _render_times(give)
     return {
         "episode_duration_s": duration,
@@ -82,15 +77,24 @@ def _render_times(give, repeats: int = 20) -> dict:
     return out
 
 
+def bench_safety() -> dict:
+    """Safety filter solve times (all constraints on), their growth with the
+    number of collision spheres, and pink on the same problem."""
+    from planning import bench_safety as b
+    return {"filter_step": b.bench_filter_step(), "sphere_scaling": b.bench_sphere_scaling(),
+            "pink_comparison": b.bench_pink_comparison()}
+
+
 SECTIONS = {"station": bench_station}
 
 
 def _optional_sections() -> dict:
     """Benchmarks that live beside the parts they measure."""
     found = {}
-    for name, module, func in (("ik_smoother", "planning.bench_trajectory", "run_all"),
-                               ("safety", "planning.bench_safety", "run_all"),
-                               ("prompt", "give_drake.bench_prompt", "run_all")):
+    for name, module, func in (("ik_smoother", "planning.bench_trajectory", "bench_all"),
+                               ("safety", "give_drake.bench", "bench_safety"),
+                               ("prompt", "give_drake.bench_prompt", "run_all"),
+                               ("hand", "give_drake.bench_hand", "run_all")):
         try:
             mod = __import__(module, fromlist=[func])
             found[name] = getattr(mod, func)

@@ -36,8 +36,10 @@ def advance_until_pointing(give, context, limit=8.0):
     pytest.fail("the human never reached POINTING")
 
 
-def test_head_camera_sees_every_fruit_and_the_pointing_hand(tmp_path):
+def pointing_images(participant="seen"):
+    """(give, label image, RGB image) of the head camera while the human points."""
     scenario = load_scenario(DEFAULT_SCENARIO)
+    scenario.human.participant = participant
     scenario.head_camera.label_image = True
     scenario.wrist_camera.enabled = False
     give = MakeGiveDiagram(scenario)
@@ -45,6 +47,11 @@ def test_head_camera_sees_every_fruit_and_the_pointing_hand(tmp_path):
     advance_until_pointing(give, context)
     label = give.diagram.GetOutputPort("head_label").Eval(context).data[:, :, 0]
     rgb = give.diagram.GetOutputPort("head_rgb").Eval(context).data[:, :, :3]
+    return give, label, rgb
+
+
+def test_head_camera_sees_every_fruit_and_the_pointing_hand(tmp_path):
+    give, label, rgb = pointing_images()
     imageio.imwrite(tmp_path / "head_pointing.png", rgb)
     plant = give.plant
     for fruit in ("peach", "mango", "carrot"):
@@ -88,15 +95,8 @@ def test_simulate_writes_the_run_folder(tmp_path, capsys):
 
 
 def render_pointing(participant):
-    scenario = load_scenario(DEFAULT_SCENARIO)
-    scenario.human.participant = participant
-    scenario.head_camera.label_image = True
-    scenario.wrist_camera.enabled = False
-    give = MakeGiveDiagram(scenario)
-    context = give.diagram.CreateDefaultContext()
-    advance_until_pointing(give, context)
-    label = give.diagram.GetOutputPort("head_label").Eval(context).data[:, :, 0]
-    rgb = give.diagram.GetOutputPort("head_rgb").Eval(context).data[:, :, :3].astype(float)
+    give, label, rgb = pointing_images(participant)
+    rgb = rgb.astype(float)
     plant = give.plant
     human = plant.GetModelInstanceByName("human")
     bodies = {plant.get_body(i).name(): int(i) for i in plant.GetBodyIndices(human)}
