@@ -3,6 +3,10 @@
 Each function returns a dict of timings in microseconds (and counts); the
 project's ``python -m give_drake.bench`` collects them.
 
+Times are wall-clock (OSQP's own ``solve_time``, ``perf_counter`` per step)
+plus the step's thread CPU time, which is less disturbed by other processes
+on a shared machine.
+
 * ``bench_filter_step``: a handover-like scene with every constraint switched
   on and binding now and then (hand near the arm's path, delivering to an open
   palm, table and chest near): OSQP solve time and whole-step time per step.
@@ -60,24 +64,27 @@ def _reference(arm: ArmModel, k: int) -> np.ndarray:
 def _run(filt: SafetyFilter, arm: ArmModel, steps: int) -> dict:
     points, radii, palm = _scene(arm)
     filt.reset(arm.q_home, gripper=0.0)
-    solve, step, iters, active, stops = [], [], [], {}, 0
+    solve, step, cpu, iters, active, stops = [], [], [], [], {}, 0
     for k in range(steps):
         mem = filt.memory
         human = HumanPoints(points + np.array([0.0, 0.05 * np.sin(k * DT), 0.0]), radii, True, k * DT)
         inputs = FilterInputs(_reference(arm, k), np.concatenate([mem.q, mem.v]), 0.0, 0.06,
                               human, palm, 1.0 if (k // 200) % 2 else 0.0)
+        cpu_start = time.thread_time()
         out = filt.step(inputs)
+        cpu_time = time.thread_time() - cpu_start
         d = out.diagnostics
         if d.safe_stop_reason:
             stops += 1
             continue
         solve.append(d.solve_time)
         step.append(d.step_time)
+        cpu.append(cpu_time)
         iters.append(d.iterations)
         for name in d.active:
             active[name] = active.get(name, 0) + 1
     return {"steps": steps, "qp_rows": filt.num_rows, "spheres": len(filt.spheres),
-            "osqp_solve": _stats(solve), "filter_step": _stats(step),
+            "osqp_solve": _stats(solve), "filter_step": _stats(step), "filter_step_cpu": _stats(cpu),
             "osqp_iterations_median": float(np.median(iters)), "osqp_iterations_p99": float(np.percentile(iters, 99)),
             "safe_stops": stops, "steps_with_active": active}
 
@@ -99,16 +106,20 @@ def bench_sphere_scaling(counts=(8, 32, 128), steps: int = 600) -> dict:
     return out
 
 
-def bench_pink_comparison(steps: int = 600) -> dict:
+def bench_pink_comparison(steps: int = 600, acceleration_limit: bool = False) -> dict:
     """pink's velocity IK vs this filter on the same tracking problem.
 
     Both track v_ref (pink: a PostureTask towards q + v_ref dt, i.e. the cost
-    ||v - v_ref||^2 up to scale; here: W = I) under pink's ConfigurationLimit,
-    VelocityLimit and AccelerationLimit, and one barrier per (robot sphere,
-    nearest human point) -- pink's ``Barrier`` subclassed with the same
-    distance and Jacobian.  pink solves with OSQP through qpsolvers.  Timings
-    are whole steps (kinematics + assembly + solve) through each library's
-    Python API; same machine, same trajectory.
+    ||v - v_ref||^2 up to scale; here: W = I) under joint position and
+    velocity limits (pink: ConfigurationLimit, VelocityLimit) and one barrier
+    per (robot sphere, nearest human point) -- pink's ``Barrier`` subclassed
+    with the same distance and Jacobian; the filter's other constraints are
+    switched off.  pink solves with OSQP through qpsolvers.  Timings are whole
+    steps (kinematics + assembly + solve) through each library's Python API;
+    same machine, same trajectory.  With ``acceleration_limit`` both also
+    limit acceleration (pink: AccelerationLimit, whose continuous braking
+    bound lets a joint overshoot its limit in discrete time, after which pink
+    reports no solution: those steps count as ``pink_failures``).
     """
     try:
         import pink
@@ -126,6 +137,7 @@ def bench_pink_comparison(steps: int = 600) -> dict:
     config = SafetyFilterConfig()
     for name in ("above_palm", "table_clearance", "self_clearance", "speed_separation"):
         getattr(config, name).enabled = False
+    config.joint_acceleration.enabled = acceleration_limit
     filt = SafetyFilter(arm, config)
     points, radii, _ = _scene(arm)
     hc = config.human_clearance
@@ -155,8 +167,9 @@ def bench_pink_comparison(steps: int = 600) -> dict:
     model = pin.Model(arm.model)
     model.lowerPositionLimit, model.upperPositionLimit = arm.limits.q_min.copy(), arm.limits.q_max.copy()
     model.velocityLimit = arm.limits.v_max.copy()
-    limits = [ConfigurationLimit(model, config_limit_gain=0.5), VelocityLimit(model),
-              AccelerationLimit(model, arm.limits.a_max.copy())]
+    limits = [ConfigurationLimit(model, config_limit_gain=0.5), VelocityLimit(model)]
+    if acceleration_limit:
+        limits.append(AccelerationLimit(model, arm.limits.a_max.copy()))
     posture = PostureTask(cost=1.0)
     barrier = HumanSphereBarrier()
     configuration = pink.Configuration(model, model.createData(), arm.q_home.copy())
@@ -178,8 +191,10 @@ def bench_pink_comparison(steps: int = 600) -> dict:
         except NoSolutionFound:
             v, pink_failures = np.zeros(6), pink_failures + 1
         pink_times.append(time.perf_counter() - start)
-        configuration.integrate_inplace(v, DT)
-        pink_q = configuration.q.copy()
+        # A fresh array each step: pink's barrier cache compares against the
+        # array it last saw, which integrate_inplace would modify in place.
+        pink_q = pin.integrate(model, configuration.q, v * DT)
+        configuration.update(pink_q.copy())
         for lim in limits:
             if isinstance(lim, AccelerationLimit):
                 lim.set_last_integration(v, DT)
@@ -193,6 +208,7 @@ def bench_pink_comparison(steps: int = 600) -> dict:
         ours.append(out.diagnostics.step_time)
     pink_stats, our_stats = _stats(pink_times), _stats(ours)
     return {"available": True, "pink_version": pink.__version__, "steps": steps,
+            "acceleration_limit": acceleration_limit,
             "pink_step": pink_stats, "pink_failures": pink_failures, "filter_step": our_stats,
             "median_ratio_pink_over_filter": pink_stats["median_us"] / our_stats["median_us"]}
 
@@ -200,7 +216,9 @@ def bench_pink_comparison(steps: int = 600) -> dict:
 def main() -> None:
     import json
     print(json.dumps({"filter_step": bench_filter_step(), "sphere_scaling": bench_sphere_scaling(),
-                      "pink": bench_pink_comparison()}, indent=1))
+                      "pink": bench_pink_comparison(),
+                      "pink_with_acceleration_limit": bench_pink_comparison(acceleration_limit=True)},
+                     indent=1))
 
 
 if __name__ == "__main__":

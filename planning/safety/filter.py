@@ -12,8 +12,12 @@ measured state when that is more than ``resync_tolerance`` away.  The
 regulariser pulls towards the previous velocity, so it adds no bias in steady
 motion.
 
+Fallback: if the QP is infeasible or unsolved, it is solved once more with
+violated barriers asking only "do not get worse" (no recovery) and the
+speed-separation slack freed (diagnostics.fallback says so).
+
 Safe stop: if an input is NaN/inf (or the human is unknown and
-``stop_when_human_unknown``), or the QP is infeasible or unsolved, every joint
+``stop_when_human_unknown``), or the fallback QP fails too, every joint
 decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
 then holds; the gripper keeps its last command; the reason is reported.  This
 respects the position limits because the braking-distance bound held before.
