@@ -283,10 +283,15 @@ def _jsonable(value):
     return str(value)
 
 
-def _single_thread_worker() -> None:
-    """One BLAS/torch thread per worker: K workers should use K cores, not K x all."""
+def _share_cores_between_workers(workers: int) -> None:
+    """Give each of K workers cores/K BLAS/torch threads, not all cores each.
+
+    Set in this process before the workers are spawned, so they inherit it
+    before their numpy / torch load; a value the user exported wins.
+    """
+    threads = str(max(1, (os.cpu_count() or 1) // workers))
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+        os.environ.setdefault(var, threads)
 
 
 # --- executors: each yields (job, record or None, error text or None) ---------------
@@ -303,8 +308,8 @@ def run_local(jobs: list[Job], workers: int):
     if workers == 1:
         yield from run_in_process(jobs)
         return
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_single_thread_worker)
+    _share_cores_between_workers(workers)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
     finished = False
     try:
         pending = {pool.submit(run_job, dc.asdict(job)): job for job in jobs}
@@ -329,7 +334,8 @@ def run_ray(jobs: list[Job], workers: int, address: str | None):
                             "(pip install 'give-drake[ray]')") from None
     # Workers import give_drake from this checkout (on a cluster, nodes need the
     # project at the same path or installed).
-    env = {"env_vars": {"PYTHONPATH": str(REPO_ROOT), "OMP_NUM_THREADS": "1"}}
+    threads = str(max(1, (os.cpu_count() or 1) // workers))
+    env = {"env_vars": {"PYTHONPATH": str(REPO_ROOT), "OMP_NUM_THREADS": threads}}
     if address:
         ray.init(address=address, runtime_env=env, log_to_driver=False)
     else:
