@@ -82,6 +82,11 @@ class VgpConfig:
     hand_exclusion_radius_m: float = 0.12
     depth_window_px: int = 3
     finger_inlier_tolerance_m: float = 0.015
+    # Snap a scene hit to the pointed object's visible centre (see snap_to_object).
+    object_snap: bool = True
+    object_window_px: int = 60            # half size of the search window around the hit
+    object_depth_step_m: float = 0.01     # depth continuity between neighbouring pixels
+    object_min_height_m: float = 0.008    # above the table plane: part of an object
 
     def __post_init__(self):
         validate_config(self)
@@ -369,9 +374,102 @@ def depth_adaptive_ray(obs: HandObservation, depth: np.ndarray | None,
     hit_C = origin + hits[source] * direction
     if hit_C[2] <= 1e-3:
         return fallback
+    if config.object_snap and plane is not None:     # objects = what stands on the table
+        pointed = pointed_object(obs, depth, intrinsics, config, plane, tip, origin, direction)
+        if pointed is not None:
+            hit_C, source = pointed, "object"
     hit_W = None if X_WC is None else X_WC[:3, :3] @ hit_C + X_WC[:3, 3]
     return RayResult(start_px=fallback.start_px, endpoint_px=intrinsics.project(hit_C)[0],
                      hit_C=hit_C, hit_W=hit_W, hit_source=source)
+
+
+def _object_mask_at(pixels: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
+                    config: VgpConfig, plane, exclude_center: np.ndarray) -> np.ndarray:
+    """For (N, 2) integer pixels: is the observed surface there part of an
+    object -- finite depth, higher than ``object_min_height_m`` above the table
+    plane, and not the hand (further than ``hand_exclusion_radius_m`` from the
+    fingertip)?"""
+    d = depth[pixels[:, 1], pixels[:, 0]].astype(float)
+    with np.errstate(invalid="ignore"):
+        points = np.column_stack([(pixels[:, 0] - intrinsics.cx) / intrinsics.fx * d,
+                                  (pixels[:, 1] - intrinsics.cy) / intrinsics.fy * d, d])
+        ok = np.isfinite(d) & (d > 0)
+        if plane is not None:
+            point, normal = plane
+            ok &= (points - point) @ normal > config.object_min_height_m
+        ok &= np.linalg.norm(points - exclude_center, axis=1) > config.hand_exclusion_radius_m
+    return ok
+
+
+def object_region(seed: tuple, depth: np.ndarray, intrinsics: CameraIntrinsics,
+                  config: VgpConfig, plane, exclude_center: np.ndarray):
+    """Pixel centroid and median depth of the object around ``seed`` (u, v):
+    the connected pixels whose depth changes by less than
+    ``object_depth_step_m`` between neighbours, all of them object pixels
+    (``_object_mask_at``), within ``object_window_px`` of the seed."""
+    h, w = depth.shape
+    r = int(config.object_window_px)
+    u0, v0 = seed
+    c0, c1, r0, r1 = max(u0 - r, 0), min(u0 + r + 1, w), max(v0 - r, 0), min(v0 + r + 1, h)
+    cols, rows = np.meshgrid(np.arange(c0, c1), np.arange(r0, r1))
+    pixels = np.column_stack([cols.ravel(), rows.ravel()])
+    usable = _object_mask_at(pixels, depth, intrinsics, config, plane,
+                             exclude_center).reshape(cols.shape)
+    roi = np.asarray(depth[r0:r1, c0:c1], dtype=np.float32)
+    image = np.where(usable, roi, np.float32(1e3))     # non-object pixels break continuity
+    mask = np.zeros((image.shape[0] + 2, image.shape[1] + 2), np.uint8)
+    step = float(config.object_depth_step_m)
+    cv2.floodFill(image, mask, (u0 - c0, v0 - r0), 0.0, step, step,
+                  4 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
+    region = mask[1:-1, 1:-1] > 0
+    if region.sum() < 4:
+        return None
+    return (cols[region].mean(), rows[region].mean()), float(np.median(roi[region])), \
+        set(zip(cols[region].tolist(), rows[region].tolist()))
+
+
+def pointed_object(obs: HandObservation, depth: np.ndarray, intrinsics: CameraIntrinsics,
+                   config: VgpConfig, plane, tip_C: np.ndarray, origin_C: np.ndarray,
+                   direction_C: np.ndarray) -> np.ndarray | None:
+    """The visible centre (camera frame) of the object the finger points at.
+
+    The image line of the finger (index MCP -> tip, from the 2D keypoints,
+    which are far more precise than the depth-lifted finger) is followed from
+    the fingertip to the image border; every object it crosses is segmented
+    (``object_region``).  Among them the one whose centre lies nearest the 3D
+    finger ray is the pointed object -- the 3D ray only has to tell apart the
+    few objects on the image line, so its depth noise matters little.  The
+    result is the object's pixel centroid lifted with its median depth.
+    """
+    kp = np.asarray(obs.keypoints_px, dtype=float)
+    base, tip = kp[INDEX_CHAIN[0]], kp[INDEX_CHAIN[-1]]
+    if not np.all(np.isfinite(base + tip)) or np.linalg.norm(tip - base) < 1.0:
+        return None
+    d2 = (tip - base) / np.linalg.norm(tip - base)
+    h, w = depth.shape
+    samples = tip + np.arange(0.0, float(np.hypot(h, w)), 1.5)[:, None] * d2
+    inside = (samples[:, 0] >= 0) & (samples[:, 0] < w) & (samples[:, 1] >= 0) & (samples[:, 1] < h)
+    pixels = np.floor(samples[inside]).astype(np.intp)
+    hits = _object_mask_at(pixels, depth, intrinsics, config, plane, tip_C)
+    candidates, covered = [], set()
+    for u, v in pixels[hits]:
+        if (int(u), int(v)) in covered or len(candidates) >= 4:
+            continue
+        found = object_region((int(u), int(v)), depth, intrinsics, config, plane, tip_C)
+        if found is None:
+            continue
+        (uc, vc), d, region = found
+        covered |= region
+        centre = np.array([(uc - intrinsics.cx) / intrinsics.fx * d,
+                           (vc - intrinsics.cy) / intrinsics.fy * d, d])
+        offset = centre - origin_C
+        along = offset @ direction_C
+        if along <= 0:
+            continue                              # behind the fingertip
+        candidates.append((np.linalg.norm(offset - along * direction_C), centre))
+    if not candidates:
+        return None
+    return min(candidates, key=lambda c: c[0])[1]
 
 
 def _table_plane_C(config: VgpConfig, X_WC: np.ndarray | None):

@@ -173,10 +173,16 @@ def test_depth_adaptive_ray_stops_at_an_object_before_the_table():
     fruit = tip + aim * np.linalg.norm(fruit - tip)     # put the fruit on the ray
     fruit[2] = max(fruit[2], 0.72 + FRUIT_RADIUS)
     obs, depth = scene(tip, behind_fruit, spheres=[(fruit, FRUIT_RADIUS)])
+    marched = compute_ray(obs, VgpConfig(mode="depth_adaptive", object_snap=False), depth,
+                          INTRINSICS, X_WC)
+    assert marched.hit_source == "depth"
+    assert np.linalg.norm(marched.hit_W - fruit) == pytest.approx(FRUIT_RADIUS, abs=0.01)
+    assert np.linalg.norm(marched.hit_W - tip) < np.linalg.norm(behind_fruit - tip) - 0.05
+    # With object snapping the ray ends at the fruit's visible centre.
     ray = compute_ray(obs, VgpConfig(mode="depth_adaptive"), depth, INTRINSICS, X_WC)
-    assert ray.hit_source == "depth"
-    assert np.linalg.norm(ray.hit_W - fruit) == pytest.approx(FRUIT_RADIUS, abs=0.01)
-    assert np.linalg.norm(ray.hit_W - tip) < np.linalg.norm(behind_fruit - tip) - 0.05
+    assert ray.hit_source == "object"
+    np.testing.assert_allclose(ray.endpoint_px, project_W(fruit), atol=3.0)
+    assert np.linalg.norm(ray.hit_W - fruit) < FRUIT_RADIUS + 0.01
 
 
 def test_depth_adaptive_survives_a_fingertip_without_depth():
