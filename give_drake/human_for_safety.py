@@ -32,7 +32,6 @@ HOLDING_WIDTH = 0.09           # m: narrower than this means the gripper holds a
 class TrueHumanForSafety(LeafSystem):
     def __init__(self, plant, human_instance, hand_scale: float = 1.0):
         super().__init__()
-        context = plant.CreateDefaultContext()
         self._frames = []
         for name in KEYPOINT_FRAMES + ("palm_center",):
             frame = plant.GetFrameByName(name, human_instance)
@@ -44,7 +43,6 @@ class TrueHumanForSafety(LeafSystem):
         self._forearm_radius = SLEEVE_RADIUS * hand_scale
         radii = np.full(len(KEYPOINT_FRAMES), FINGER_RADIUS * hand_scale)
         self._hand_radii = np.append(radii, PALM_RADIUS * hand_scale)
-        del context
         self._poses = self.DeclareAbstractInputPort("body_poses",
                                                     AbstractValue.Make([RigidTransform()]))
         self._palm_in = self.DeclareAbstractInputPort("palm", AbstractValue.Make(ActorPalm()))
