@@ -53,7 +53,8 @@ Per frame (at ``--fps``, which also becomes both cameras' rate):
   human_phase, expert_stage   int annotations (HumanPhase, ExpertStage; -1 if none)
 
 Per episode: ``task`` (the prompt's base instruction, object-agnostic) and the
-trial, its key, the monitor's stages and failure in ``meta/episodes.jsonl``.
+trial, its key, the monitor's stages, failure and event times in
+``meta/episodes.jsonl``.
 
 Timing of a frame at t_k = k / fps.  The state, body poses and the human's
 truth are read at t_k before that instant's discrete updates (the plant state
@@ -324,7 +325,7 @@ def _record_episode(job: dict, start: float) -> dict:
             extra = {"attempt": job["attempt"], "trial_key": job["trial_key"],
                      "trial": job["trial"], "task": _episode_task(scenario),
                      "success": success, "failure": summary["failure"],
-                     "stages": summary["stages"]}
+                     "stages": summary["stages"], "events": metrics.get("events")}
             recorder.finish(extra)
     except BaseException:
         recorder.abort()

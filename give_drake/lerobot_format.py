@@ -25,6 +25,15 @@ with shape (3, 1, 1).  The dataset stats pool the episodes::
 
     mean = sum_i n_i m_i / N,   var = sum_i n_i (s_i^2 + (m_i - mean)^2) / N
 
+The ``lerobot`` package itself is not used: ``pip install lerobot`` would
+replace the project's pins (0.4.x: torch 2.10, numpy 2.2, opencv 4.12, and it
+reads only codebase v3.0; 0.3.x: torch 2.7), and beside them it does not import
+(it imports torchvision at module level, and the torchvision built for torch
+2.13.0 that the package indexes offer needs the CUDA build of torch).  HF
+``datasets`` 3.6 (lerobot 0.3's pin) loads these parquet files with the
+features LeRobot derives from ``info.json`` (float32 sequences of length 14 /
+10 / 7, int64 values).
+
 Writing is in two steps so that several processes can record at once while
 the dataset stays consistent: ``EpisodeRecorder`` streams one episode into a
 staging folder (videos encoded as the frames arrive, vectors kept in memory),
