@@ -8,7 +8,9 @@ location and the two other fruits fill the remaining locations in a fixed order.
 ``run_trial(spec, out_dir=None)`` simulates it and returns the episode record
 (the same dict ``python -m give_drake.simulate`` writes to ``episode.json``);
 with ``out_dir=None`` no media are written (sweeps), otherwise the run folder
-gets the replay, video and keyframes too.
+gets the replay, video and keyframes too.  ``cameras=False`` skips rendering
+(and with it perception and prompting): the privileged expert does not look
+at the images, so its sweeps run several times faster without them.
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ class TrialSpec:
     seed: int = 0
     far_hand: bool = False
     scenario_file: str = ""            # overrides the setting's default file
+    cameras: bool = True               # False: no rendering (privileged policies only)
 
     def key(self) -> str:
         """Stable identifier (used to resume interrupted sweeps)."""
         far = "-far" if self.far_hand else ""
+        nocam = "" if self.cameras else "-nocam"
         return (f"s{self.setting}-{self.target}-{self.location}-{self.participant}"
-                f"-{self.policy}{far}-seed{self.seed}")
+                f"-{self.policy}{far}{nocam}-seed{self.seed}")
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
@@ -57,15 +61,20 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
     scenario.human.participant = spec.participant
     scenario.human.far_hand = spec.far_hand
     scenario.human_actor.far_hand = spec.far_hand
-    if hasattr(scenario, "policy"):
-        scenario.policy.backend = spec.policy
+    scenario.policy.backend = spec.policy
+    scenario.head_camera.enabled = scenario.wrist_camera.enabled = spec.cameras
     return scenario
 
 
-def run_trial(spec: TrialSpec, out_dir: Path | None = None) -> dict:
+def run_trial(spec: TrialSpec, out_dir: Path | None = None,
+              duration: float | None = None) -> dict:
+    """Simulate ``spec`` (for ``duration`` s, default the scenario's)."""
     from give_drake.simulate import run_episode
 
-    record = run_episode(trial_scenario(spec), out_dir)
+    scenario = trial_scenario(spec)
+    if duration:
+        scenario.duration = duration
+    record = run_episode(scenario, out_dir)
     record["trial"] = dc.asdict(spec)
     record["trial_key"] = spec.key()
     return record

@@ -3,7 +3,7 @@
     python -m give_drake.evaluate [--scenario FILE] [--policy NAME] [--trials N] [--seed S]
                                   [--out DIR] [--workers K] [--executor local|ray]
                                   [--ray-address ADDR] [--duration D] [--blocks A,B]
-                                  [--baseline DIR]
+                                  [--baseline DIR] [--no-cameras]
 
 ``--scenario`` is either a scenario file (``diagrams/*.yaml``: N trials of that
 scenario, seeds varying) or a suite file (``diagrams/suites/*.yaml``, recognised
@@ -258,17 +258,7 @@ def run_job(job: dict) -> dict:
     """Worker entry point: simulate one trial and return its episode record."""
     spec = TrialSpec(**job["trial"])
     start = time.perf_counter()
-    if job["duration"] > 0:
-        # run_trial takes no duration yet: the same steps with the override.
-        from give_drake.simulate import run_episode
-
-        scenario = trial_scenario(spec)
-        scenario.duration = job["duration"]
-        record = run_episode(scenario, None)
-        record["trial"] = dc.asdict(spec)
-        record["trial_key"] = spec.key()
-    else:
-        record = run_trial(spec)
+    record = run_trial(spec, duration=job["duration"] or None)
     record["block"] = job["block"]
     record["eval_duration"] = job["duration"]
     record["worker_wall_s"] = time.perf_counter() - start
@@ -500,6 +490,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--baseline", type=Path, default=None,
                         help="an earlier evaluate folder whose throughput is the scaling reference")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--no-cameras", action="store_true",
+                        help="render nothing (no perception or prompting): for the privileged "
+                             "expert, whose actions do not depend on the images; several times faster")
     return parser.parse_args(argv)
 
 
@@ -532,6 +525,8 @@ def main(argv=None) -> int:
     try:
         suite = build_suite(args)
         jobs = suite_jobs(suite, args.blocks.split(",") if args.blocks else None)
+        for job in jobs:
+            job.trial["cameras"] = not args.no_cameras
         baseline = baseline_rate(args.baseline)
         outcome = run_sweep(suite, jobs, out_dir, args.workers, args.executor, args.ray_address,
                             baseline, progress=not args.no_progress)
