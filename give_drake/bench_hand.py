@@ -17,6 +17,7 @@ Metrics per backend and condition:
                       (a missed hand counts as wrong); settled = the hand holds
                       a pose, not between two gestures
   latency_ms_mean / _p95    wall time of one frame (estimator + classifier)
+  cpu_ms_mean         CPU time of one frame (robust to other load on the core)
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def heldout_frames(frames_per_participant: int = 60, far_hand: bool = False,
     for k, name in enumerate(UNSEEN):
         episode_base = 1000 * k
         for frame in render_heldout(name, frames_per_participant, seed=seed + k,
-                                    far_hand=far_hand):
+                                    far_hand=far_hand, renderer=renderer_for(name)):
             frame.episode += episode_base
             frames.append(frame)
     return frames
@@ -47,9 +48,9 @@ def heldout_frames(frames_per_participant: int = 60, far_hand: bool = False,
 
 def no_hand_frames(count: int = 12, seed: int = 7) -> list[HeldOutFrame]:
     """Frames with the unseen participant's hand out of view."""
-    from give_drake.hand_data import HandDataConfig, PoseSampler, StationRenderer
+    from give_drake.hand_data import HandDataConfig, PoseSampler
 
-    renderer = StationRenderer(participant_name=UNSEEN[0])
+    renderer = renderer_for(UNSEEN[0])
     sampler = PoseSampler(renderer, HandDataConfig(), np.random.default_rng(seed))
     port = renderer.plant.get_body_poses_output_port()
     frames = []
@@ -62,26 +63,40 @@ def no_hand_frames(count: int = 12, seed: int = 7) -> list[HeldOutFrame]:
     return frames
 
 
-def make_system(backend: str, **overrides):
-    """A HandGestureSystem for the head camera of the default station."""
+_RENDERERS = {}
+
+
+def renderer_for(participant: str):
+    """A cached StationRenderer holding ``participant`` (its plant gives the
+    oracle the participant's own keypoint frames)."""
     from give_drake.hand_data import StationRenderer
+
+    if participant not in _RENDERERS:
+        _RENDERERS[participant] = StationRenderer(participant_name=participant)
+    return _RENDERERS[participant]
+
+
+def make_system(backend: str, participant: str = "seen", **overrides):
+    """A HandGestureSystem for the station's head camera (``participant``'s plant)."""
     from give_drake.hand_gesture_system import HandGestureSystem, PerceptionConfig
 
-    renderer = _reference_renderer()
+    renderer = renderer_for(participant)
     config = PerceptionConfig(backend=backend, **overrides)
     return HandGestureSystem(config, renderer.X_WC, renderer.K, (640, 480),
                              plant=renderer.plant, human_instance=renderer.human)
 
 
-_RENDERER = None
-
-
-def _reference_renderer():
-    global _RENDERER
-    if _RENDERER is None:
-        from give_drake.hand_data import StationRenderer
-        _RENDERER = StationRenderer()
-    return _RENDERER
+def evaluate(frames: list[HeldOutFrame], backend: str, **overrides) -> list[dict]:
+    """Run a backend over ``frames`` (a system per participant, frames in order)."""
+    results = [None] * len(frames)
+    for participant in dict.fromkeys(f.participant for f in frames):
+        indices = [i for i, f in enumerate(frames) if f.participant == participant]
+        system = make_system(backend, participant, **overrides)
+        for i, result in zip(indices, run_backend(system, [frames[i] for i in indices])):
+            results[i] = result
+        if hasattr(system._backend, "close"):
+            system._backend.close()
+    return results
 
 
 def run_backend(system, frames: list[HeldOutFrame]) -> list[dict]:
@@ -93,10 +108,11 @@ def run_backend(system, frames: list[HeldOutFrame]) -> list[dict]:
             box, episode = None, frame.episode
             if hasattr(backend, "reset"):
                 backend.reset()
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         observation, box = system.observe(frame.rgb, box=box, body_poses=frame.body_poses,
                                           frame_index=index)
-        results.append({"observation": observation, "seconds": time.perf_counter() - start})
+        results.append({"observation": observation, "seconds": time.perf_counter() - start,
+                        "cpu_seconds": time.process_time() - cpu_start})
     return results
 
 
@@ -130,6 +146,7 @@ def metrics(frames: list[HeldOutFrame], results: list[dict]) -> dict:
     seconds = np.array([r["seconds"] for r in results])
     out["latency_ms_mean"] = float(1e3 * seconds.mean())
     out["latency_ms_p95"] = float(1e3 * np.percentile(seconds, 95))
+    out["cpu_ms_mean"] = float(1e3 * np.mean([r["cpu_seconds"] for r in results]))
     return out
 
 
@@ -150,7 +167,8 @@ def _restore(previous) -> None:
 
 
 def _backends() -> dict:
-    found = {"learned": {}, "oracle_noise2px": {"oracle_noise_px": 2.0},
+    found = {"learned": {}, "learned_detect_every_frame": {"tracking": False},
+             "oracle_noise2px": {"oracle_noise_px": 2.0},
              "oracle_noise4px_drop10": {"oracle_noise_px": 4.0, "oracle_keypoint_dropout": 0.1}}
     try:
         import mediapipe  # noqa: F401
@@ -172,11 +190,8 @@ def run_all(frames_per_participant: int = 60, far_frames_per_participant: int = 
         for condition, frames in conditions.items():
             out[condition] = {}
             for name, overrides in _backends().items():
-                backend = "oracle" if name.startswith("oracle") else name
-                system = make_system(backend, **overrides)
-                out[condition][name] = metrics(frames, run_backend(system, frames))
-                if hasattr(system._backend, "close"):
-                    system._backend.close()
+                results = evaluate(frames, name.split("_")[0], **overrides)
+                out[condition][name] = metrics(frames, results)
     finally:
         _restore(previous)
     return out
@@ -188,8 +203,8 @@ def evaluate_learned_quick(weights, frames: int = 48) -> dict:
     frames_list = heldout_frames(frames // 2)
     out = {}
     for mode, tracking in (("detect_every_frame", False), ("tracking", True)):
-        system = make_system("learned", weights=str(weights), tracking=tracking)
-        result = metrics(frames_list, run_backend(system, frames_list))
+        results = evaluate(frames_list, "learned", weights=str(weights), tracking=tracking)
+        result = metrics(frames_list, results)
         out[mode] = {k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}
     return out
 

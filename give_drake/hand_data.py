@@ -569,13 +569,14 @@ def load_dataset(directory: Path) -> dict:
 
 
 
-def _is_settled(actor: HumanActor, q: np.ndarray) -> bool:
-    """Whether ``q`` holds one of the actor's poses (tremor aside), i.e. the
-    hand is not between two gestures."""
-    for pose in ("relaxed", "pointing", "handover"):
+def _is_settled(actor: HumanActor, q: np.ndarray, true_gesture: str) -> bool:
+    """Whether ``q`` holds the actor's pose of ``true_gesture`` (tremor aside),
+    i.e. the hand is not between two gestures (the end of RAISING already looks
+    like pointing but is labelled ``other``: not settled)."""
+    for pose, gesture in _POSE_GESTURE.items():
         gap = np.abs(q - actor.pose_positions(pose))
         if gap[:3].max() < 0.01 and gap[3:].max() < 0.03:
-            return True
+            return gesture == true_gesture
     return False
 
 
@@ -613,13 +614,23 @@ def actor_timeline(actor: HumanActor, times) -> list[tuple[np.ndarray, HumanPhas
     return out
 
 
+def _burst_times(rng, start: float, end: float, count: int, burst: int = 3,
+                 period: float = 0.1) -> np.ndarray:
+    """``count`` sorted times: bursts of ``burst`` consecutive camera frames
+    (``period`` apart) starting at random times in [start, end]."""
+    starts = np.sort(rng.uniform(start, end - burst * period, -(-count // burst)))
+    times = (starts[:, None] + period * np.arange(burst)).ravel()[:count]
+    return np.sort(times)
+
+
 def render_heldout(participant_name: str, num_frames: int, seed: int = 0,
                    far_hand: bool = False, with_depth: bool = False,
                    renderer: StationRenderer | None = None) -> list[HeldOutFrame]:
     """Frames of scripted episodes (targets peach / mango / carrot, a new actor
     seed every 12 frames) with a participant from ``diagrams/participants.yaml``,
-    sampled at random times over relaxed -> pointing -> lowered -> handover ->
-    open palm.  Rendered with the default look and lighting."""
+    in bursts of three consecutive 10 Hz camera frames at random times over
+    relaxed -> pointing -> lowered -> handover -> open palm (so a tracker sees
+    both frame-to-frame motion and jumps).  Default look and lighting."""
     from give_drake.diagram import target_position
 
     renderer = renderer or StationRenderer(participant_name=participant_name)
@@ -636,12 +647,12 @@ def render_heldout(participant_name: str, num_frames: int, seed: int = 0,
                                     seed=int(rng.integers(1 << 30)))
         end = actor.relaxed_duration() + 1.0 + 2.0 + 1.0 + 1.0 + 1.5 + 2.0
         count = min(12, num_frames - len(frames))
-        times = np.sort(rng.uniform(0.1, end, count))
+        times = _burst_times(rng, 0.1, end, count)
         for q, phase, gesture in actor_timeline(actor, times):
             renderer.set_human(q)
             uv, p_C = renderer.keypoints()
             present = hand_is_present(uv, p_C)
-            settled = _is_settled(actor, q)
+            settled = _is_settled(actor, q, gesture)
             frames.append(HeldOutFrame(
                 rgb=renderer.render(), depth=renderer.render_depth() if with_depth else None,
                 keypoints_px=uv, keypoints_camera=p_C, present=present,

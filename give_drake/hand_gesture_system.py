@@ -16,7 +16,10 @@ it, with the tracker's hand box, in abstract state; the output copies the state.
 Backends (``PerceptionConfig.backend``):
   learned    the project's networks (``hand_net``): a full-frame detector, then a
              keypoint net on a crop; tracks from the previous frame's keypoints
-             and re-detects when the presence score drops.  Pixels only.
+             and re-detects when the track looks lost.  Pixels only.  Sets
+             torch's (process-wide) thread count to ``torch_threads`` (default
+             1: multi-threaded inference of these small nets is many times
+             slower on a loaded machine, and the latency target is one core).
   mediapipe  MediaPipe Hands in tracking mode (``static_image_mode=False``),
              imported lazily; its tracking state lives inside MediaPipe, not in
              the Drake context.  Per-keypoint confidence = its handedness score.
@@ -70,7 +73,7 @@ class PerceptionConfig:
     presence_threshold: float = 0.5          # learned: keypoint-net presence score
     tracking: bool = True                    # learned: crop from the previous keypoints
     refine_passes: int = 1                   # learned: re-crops after a detection
-    torch_threads: int = 0                   # > 0: torch.set_num_threads at construction
+    torch_threads: int = 1                   # learned: torch.set_num_threads at construction (0: leave)
     mediapipe_model_complexity: int = 1
     mediapipe_min_detection_confidence: float = 0.5
     mediapipe_min_tracking_confidence: float = 0.5

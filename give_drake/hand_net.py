@@ -19,8 +19,9 @@ Two small torch networks, run one after the other on a 640 x 480 RGB frame:
 
 ``HandTracker`` strings them together: it crops around the previous frame's
 keypoints when it has them (tracking), runs the detector on the full frame
-otherwise or when the keypoint net's presence score drops below a threshold
-(re-detection), and re-crops once around the fresh keypoints after a detection.
+otherwise or when the tracked crop looks lost -- the presence score or the mean
+keypoint confidence below its threshold (re-detection) --, and re-crops once
+around the fresh keypoints after a detection.
 Nothing but the RGB pixels is used at run time.
 
 Weights are one ``torch.save`` dict (fp16 tensors, plain metadata) loaded with
@@ -229,6 +230,22 @@ def load_networks(path) -> tuple[HandDetector, KeypointNet, dict]:
     return detector.eval(), keypoint_net.eval(), dict(data.get("meta", {}))
 
 
+def fuse_batch_norms(module: nn.Module) -> nn.Module:
+    """Fold every BatchNorm2d that follows a Conv2d inside a Sequential into the
+    conv (eval mode: y = gamma (W x + b - mu) / sqrt(var + eps) + beta is one conv)."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    for child in module.children():
+        fuse_batch_norms(child)
+    if isinstance(module, nn.Sequential):
+        layers = list(module)
+        for i in range(len(layers) - 1):
+            if isinstance(layers[i], nn.Conv2d) and isinstance(layers[i + 1], nn.BatchNorm2d):
+                module[i] = fuse_conv_bn_eval(layers[i], layers[i + 1])
+                module[i + 1] = nn.Identity()
+    return module
+
+
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
@@ -263,7 +280,9 @@ class HandNet:
     """Runs the two networks on numpy frames (no gradient)."""
 
     def __init__(self, weights_path):
-        self.detector, self.keypoint_net, self.meta = load_networks(weights_path)
+        detector, keypoint_net, self.meta = load_networks(weights_path)
+        self.detector = fuse_batch_norms(detector)
+        self.keypoint_net = fuse_batch_norms(keypoint_net)
 
     @torch.no_grad()
     def detect(self, rgb: np.ndarray) -> Detection:
@@ -297,6 +316,7 @@ class HandNet:
 class TrackerThresholds:
     detection: float = 0.3       # detector centre score to accept a detection
     presence: float = 0.5        # keypoint-net presence score to keep the hand
+    track_confidence: float = 0.35   # mean keypoint confidence to keep tracking
     refine_passes: int = 1       # re-crops around fresh keypoints after a detection
 
 
@@ -320,7 +340,10 @@ class HandTracker:
         """One frame; ``box`` = (center, extent) from the previous result or None."""
         if box is not None:
             estimate = self._from_box(rgb, box[0], box[1], 0)
-            if estimate.presence >= self.t.presence:
+            # A crop that lost the hand gives diffuse heatmaps (low confidence)
+            # before the presence score drops: re-detect then too.
+            if (estimate.presence >= self.t.presence
+                    and estimate.confidence.mean() >= self.t.track_confidence):
                 return self._result(estimate, detected=False)
         detection = self.net.detect(rgb)
         if detection.score < self.t.detection:

@@ -35,7 +35,7 @@ from give_drake.hand_data import (CROP_STORE, HandDataConfig, build_dataset,
 from give_drake.hand_net import (CROP_SCALE, CROP_SIZE, DETECT_H, DETECT_STRIDE, DETECT_W,
                                  EXTENT_REFERENCE, HEATMAP_SIZE, IMAGE_WIDTH, MIN_EXTENT_PX,
                                  HandDetector, KeypointNet, count_parameters, crop_to_cells,
-                                 save_weights, soft_argmax, to_tensor)
+                                 load_networks, save_weights, soft_argmax, to_tensor)
 from give_drake.paths import MODELS_DIR
 
 DEFAULT_WEIGHTS = MODELS_DIR / "hand_net.pt"
@@ -188,8 +188,10 @@ def _set_lr(optimizer, fraction: float, base: float) -> None:
 
 
 def train_keypoints(data: dict, minutes: float, seed: int = 0, batch: int = 24,
-                    negatives_per_batch: int = 6, position: int = 0) -> KeypointNet:
-    """Train the keypoint net for ``minutes`` of wall time."""
+                    negatives_per_batch: int = 6, position: int = 0, initial: dict | None = None,
+                    base_lr: float = 2e-3) -> KeypointNet:
+    """Train the keypoint net for ``minutes`` of wall time (from ``initial``
+    weights when given)."""
     from tqdm import tqdm
 
     torch.manual_seed(seed)
@@ -197,12 +199,15 @@ def train_keypoints(data: dict, minutes: float, seed: int = 0, batch: int = 24,
     present = np.nonzero(data["present"])[0]
     no_hand = np.nonzero(~data["present"])[0]
     negatives = np.arange(len(data["present"]))
-    net = KeypointNet().to(memory_format=torch.channels_last)
-    optimizer = torch.optim.AdamW(net.parameters(), lr=2e-3, weight_decay=1e-4)
+    net = KeypointNet()
+    if initial is not None:
+        net.load_state_dict(initial)
+    net = net.to(memory_format=torch.channels_last)
+    optimizer = torch.optim.AdamW(net.parameters(), lr=base_lr, weight_decay=1e-4)
     budget, start, step, running = minutes * 60.0, time.perf_counter(), 0, None
     bar = tqdm(total=int(budget), desc="training keypoint net", unit="s", position=position)
     while (elapsed := time.perf_counter() - start) < budget:
-        _set_lr(optimizer, elapsed / budget, 2e-3)
+        _set_lr(optimizer, elapsed / budget, base_lr)
         crops, points = keypoint_batch(data, rng.choice(present, batch), rng)
         empty = negative_batch(data, negatives, no_hand, negatives_per_batch, rng)
         images = photometric(np.concatenate([crops, empty]), rng)
@@ -221,19 +226,23 @@ def train_keypoints(data: dict, minutes: float, seed: int = 0, batch: int = 24,
 
 
 def train_detector(data: dict, minutes: float, seed: int = 0, batch: int = 32,
-                   position: int = 1) -> HandDetector:
-    """Train the full-frame detector for ``minutes`` of wall time."""
+                   position: int = 1, initial: dict | None = None,
+                   base_lr: float = 3e-3) -> HandDetector:
+    """Train the full-frame detector for ``minutes`` of wall time (from
+    ``initial`` weights when given)."""
     from tqdm import tqdm
 
     torch.manual_seed(seed + 1)
     rng = np.random.default_rng(seed + 1)
     frames = np.arange(len(data["present"]))
     net = HandDetector()
-    optimizer = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=1e-4)
+    if initial is not None:
+        net.load_state_dict(initial)
+    optimizer = torch.optim.AdamW(net.parameters(), lr=base_lr, weight_decay=1e-4)
     budget, start, step, running = minutes * 60.0, time.perf_counter(), 0, None
     bar = tqdm(total=int(budget), desc="training detector", unit="s", position=position)
     while (elapsed := time.perf_counter() - start) < budget:
-        _set_lr(optimizer, elapsed / budget, 3e-3)
+        _set_lr(optimizer, elapsed / budget, base_lr)
         images, centers, extents = detector_batch(data, rng.choice(frames, batch), rng)
         out = net(to_tensor(photometric(images, rng)))
         loss = detector_loss(out, torch.from_numpy(centers).float(),
@@ -254,23 +263,33 @@ def train_detector(data: dict, minutes: float, seed: int = 0, batch: int = 32,
 def _train_part(args) -> dict:
     """One network in its own process (one torch thread each: two single-thread
     processes share two busy cores far better than one two-thread process)."""
-    part, directory, minutes, seed = args
+    part, directory, minutes, seed, resume, lr_scale = args
     torch.set_num_threads(1)
     data, _ = split_validation(load_dataset(Path(directory)))
+    initial = None
+    if resume:
+        detector, keypoint_net, _ = load_networks(resume)
+        initial = (keypoint_net if part == "keypoints" else detector).state_dict()
     if part == "keypoints":
-        net = train_keypoints(data, minutes, seed, position=0)
+        net = train_keypoints(data, minutes, seed, position=0, initial=initial,
+                              base_lr=2e-3 * lr_scale)
     else:
-        net = train_detector(data, minutes, seed, position=1)
+        net = train_detector(data, minutes, seed, position=1, initial=initial,
+                             base_lr=3e-3 * lr_scale)
     return {k: v.clone() for k, v in net.state_dict().items()}
 
 
-def train_both(directory: Path, minutes: float, seed: int = 0) -> tuple:
-    """Train the detector and the keypoint net side by side in two processes."""
+def train_both(directory: Path, minutes: float, seed: int = 0, resume: Path | None = None,
+               lr_scale: float = 1.0) -> tuple:
+    """Train the detector and the keypoint net side by side in two processes;
+    ``resume`` continues from a weights file (a second stage at ``lr_scale``)."""
     import multiprocessing as mp
 
+    resume = str(resume) if resume else ""
+    jobs = [(part, str(directory), minutes, seed, resume, lr_scale)
+            for part in ("keypoints", "detector")]
     with mp.get_context("spawn").Pool(2) as pool:
-        kp_state, det_state = pool.map(_train_part, [("keypoints", str(directory), minutes, seed),
-                                                     ("detector", str(directory), minutes, seed)])
+        kp_state, det_state = pool.map(_train_part, jobs)
     detector, keypoint_net = HandDetector(), KeypointNet()
     detector.load_state_dict(det_state)
     keypoint_net.load_state_dict(kp_state)
@@ -293,16 +312,22 @@ def main(argv=None) -> int:
     parser.add_argument("--minutes", type=float, default=16.0, help="training wall time")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS)
+    parser.add_argument("--resume", type=Path, default=None,
+                        help="continue training from this weights file")
+    parser.add_argument("--lr-scale", type=float, default=1.0,
+                        help="learning-rate multiplier (e.g. 0.3 for a resumed stage)")
     parser.add_argument("--eval-frames", type=int, default=48,
                         help="unseen-participant frames rendered for the final report")
     args = parser.parse_args(argv)
     config = HandDataConfig(num_frames=args.frames, workers=args.workers, seed=args.seed)
     directory = build_dataset(config)
-    detector, keypoint_net = train_both(directory, args.minutes, seed=args.seed)
+    detector, keypoint_net = train_both(directory, args.minutes, seed=args.seed,
+                                        resume=args.resume, lr_scale=args.lr_scale)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"crop_scale": CROP_SCALE, "crop_size": CROP_SIZE, "heatmap_size": HEATMAP_SIZE,
             "detect_size": [DETECT_W, DETECT_H], "frames": int(config.num_frames),
-            "minutes": float(args.minutes), "data": directory.name}
+            "minutes": float(args.minutes), "data": directory.name,
+            "resumed_from": str(args.resume or "")}
     save_weights(args.out, detector, keypoint_net, meta)
     print(f"weights written to {args.out} ({args.out.stat().st_size / 1e6:.2f} MB)")
     if args.eval_frames > 0:

@@ -7,7 +7,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from give_drake.bench_hand import heldout_frames, metrics, run_backend
+from give_drake.bench_hand import evaluate, heldout_frames, metrics
 from give_drake.hand_data import StationRenderer, render_heldout
 from give_drake.hand_gesture_system import (HandGestureSystem, PerceptionConfig,
                                             head_camera_parameters)
@@ -195,22 +195,22 @@ def heldout():
     return heldout_frames(frames_per_participant=24, seed=500)
 
 
-def test_learned_meets_the_accuracy_targets_on_unseen_participants(renderer, heldout):
+def test_learned_meets_the_accuracy_targets_on_unseen_participants(heldout):
     """Acceptance: mean keypoint error <= 6 px, gesture accuracy >= 95 % (640 x 480)."""
     for tracking in (False, True):
-        system = make(renderer, backend="learned", tracking=tracking)
-        result = metrics(heldout, run_backend(system, heldout))
+        result = metrics(heldout, evaluate(heldout, "learned", tracking=tracking))
         assert result["detection_rate"] >= 0.95, result
         assert result["kp_mean_px"] <= 6.0, result
         assert result["gesture_acc_all"] >= 0.95, result
         assert result["gesture_n_pointing"] >= 5 and result["gesture_n_open_palm"] >= 5
 
 
-def test_a_broken_estimator_fails_the_accuracy_check(renderer, heldout):
-    """The same check on the oracle with 15 px noise fails: the metric can fail."""
-    system = make(renderer, backend="oracle", oracle_noise_px=15.0)
-    result = metrics(heldout, run_backend(system, heldout))
-    assert result["kp_mean_px"] > 6.0
+def test_the_accuracy_check_can_fail(heldout):
+    """The exact oracle scores ~0 px and 100 %; with 15 px noise it fails the check."""
+    exact = metrics(heldout, evaluate(heldout, "oracle", oracle_noise_px=0.0))
+    assert exact["kp_mean_px"] < 1e-6 and exact["gesture_acc_all"] == 1.0
+    noisy = metrics(heldout, evaluate(heldout, "oracle", oracle_noise_px=15.0))
+    assert noisy["kp_mean_px"] > 6.0 and noisy["gesture_acc_all"] < 0.95
 
 
 # --- mediapipe ---------------------------------------------------------------------------

@@ -117,3 +117,22 @@ def test_keypoint_net_on_a_crop_and_the_tracker(scene):
     assert np.mean(np.linalg.norm(second.keypoints_px - uv, axis=1)) < 5.0
     lost = tracker.step(np.zeros_like(rgb), second.box)     # tracking fails -> re-detection
     assert not lost.present and lost.detected and lost.box is None
+
+
+def test_fused_batch_norms_give_the_same_outputs():
+    from give_drake.hand_net import fuse_batch_norms
+    torch.manual_seed(0)
+    net = KeypointNet()
+    net.train()
+    with torch.no_grad():                      # non-trivial running statistics
+        for _ in range(3):
+            net(torch.randn(4, 3, CROP_SIZE, CROP_SIZE))
+    net.eval()
+    x = torch.randn(2, 3, CROP_SIZE, CROP_SIZE)
+    with torch.no_grad():
+        expected = net(x)
+        fused = fuse_batch_norms(net)
+        got = fused(x)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    assert torch.allclose(expected[0], got[0], atol=1e-3)
+    assert torch.allclose(expected[1], got[1], atol=1e-3)
