@@ -169,7 +169,8 @@ def _restore(previous) -> None:
 def _backends() -> dict:
     found = {"learned": {}, "learned_detect_every_frame": {"tracking": False},
              "oracle_noise2px": {"oracle_noise_px": 2.0},
-             "oracle_noise4px_drop10": {"oracle_noise_px": 4.0, "oracle_keypoint_dropout": 0.1}}
+             "oracle_noise4px": {"oracle_noise_px": 4.0},
+             "oracle_noise2px_drop10": {"oracle_noise_px": 2.0, "oracle_keypoint_dropout": 0.1}}
     try:
         import mediapipe  # noqa: F401
         found["mediapipe"] = {}

@@ -32,9 +32,14 @@ Scores (products act as a fuzzy AND):
   open_palm = e_index * e_middle * e_ring * e_pinky * ramp(facing, F0, F1)
   other     = 1 - max(pointing, open_palm)
 
+The default ramp ends were chosen on the training renders' true 2D keypoints,
+clean and with 2-4 px of added noise (a low straightness ramp keeps noisy
+straight fingers straight; bend and reach separate the rest).
+
 The gesture is the highest score and its confidence that score, times the mean
 keypoint confidence when one is given.  A finger with a missing (non-finite)
-keypoint is uncertain: e_f = 0.5.  A hand that is not present is ``none``.
+keypoint is left out of the products (its e_f is None); pointing then needs the
+index and two of the other three fingers, open palm the index and two more.  A hand that is not present is ``none``.
 The thumb is not used: it is tucked or out depending on the person, in both
 pointing and open palm.  Limitation: a mildly flexed (relaxed) hand seen
 obliquely from the palm side keeps straight-looking fingers in the image and
@@ -59,8 +64,8 @@ FINGER_CHAINS = {"index": (5, 6, 7, 8), "middle": (9, 10, 11, 12),
 class GestureThresholds:
     """Ramp ends of the extension and facing scores (see the module docstring)."""
 
-    straight_lo: float = 0.80      # S0
-    straight_hi: float = 0.92      # S1
+    straight_lo: float = 0.50      # S0
+    straight_hi: float = 0.75      # S1
     bend_lo_deg: float = 35.0      # B0: full score below
     bend_hi_deg: float = 70.0      # B1: zero score above
     reach_lo: float = 0.45         # R0
@@ -128,6 +133,22 @@ def palm_facing(keypoints: np.ndarray) -> float:
     return float(np.dot(normal, to_camera) / (nn * nc)) if nn > 1e-12 and nc > 1e-9 else 0.0
 
 
+def _pointing_score(e: dict) -> float:
+    """e_index * prod (1 - e_f) over the other known fingers (>= 2 of 3 known)."""
+    others = [e[f] for f in ("middle", "ring", "pinky") if e[f] is not None]
+    if e["index"] is None or len(others) < 2:
+        return 0.0
+    return float(e["index"] * np.prod([1.0 - v for v in others]))
+
+
+def _open_palm_score(e: dict) -> float:
+    """prod e_f over the known fingers (>= 3 of 4 known, the index among them)."""
+    known = [v for v in e.values() if v is not None]
+    if e["index"] is None or len(known) < 3:
+        return 0.0
+    return float(np.prod(known))
+
+
 def classify_gesture(keypoints: np.ndarray, confidence: np.ndarray | None = None,
                      present: bool = True,
                      thresholds: GestureThresholds | None = None) -> GestureResult:
@@ -141,8 +162,8 @@ def classify_gesture(keypoints: np.ndarray, confidence: np.ndarray | None = None
     bend_lo, bend_hi = np.radians(th.bend_lo_deg), np.radians(th.bend_hi_deg)
     extension = {}
     for finger, features in finger_features(k).items():
-        if features is None:             # a dropped keypoint: the finger is uncertain
-            extension[finger] = 0.5
+        if features is None:             # a dropped keypoint: the finger is unknown
+            extension[finger] = None
             continue
         straight, bend, reach = features
         extension[finger] = float(ramp(straight, th.straight_lo, th.straight_hi)
@@ -150,9 +171,8 @@ def classify_gesture(keypoints: np.ndarray, confidence: np.ndarray | None = None
                                   * ramp(reach, th.reach_lo, th.reach_hi))
     facing = palm_facing(k)
     e = extension
-    pointing = e["index"] * (1 - e["middle"]) * (1 - e["ring"]) * (1 - e["pinky"])
-    open_palm = (e["index"] * e["middle"] * e["ring"] * e["pinky"]
-                 * float(ramp(facing, th.facing_lo, th.facing_hi)))
+    pointing, open_palm = _pointing_score(e), _open_palm_score(e)
+    open_palm *= float(ramp(facing, th.facing_lo, th.facing_hi))
     scores = {"pointing": pointing, "open_palm": open_palm,
               "other": 1.0 - max(pointing, open_palm)}
     gesture = max(scores, key=scores.get)

@@ -72,7 +72,7 @@ class PerceptionConfig:
     detection_threshold: float = 0.3         # learned: detector centre score
     presence_threshold: float = 0.5          # learned: keypoint-net presence score
     tracking: bool = True                    # learned: crop from the previous keypoints
-    refine_passes: int = 1                   # learned: re-crops after a detection
+    refine_passes: int = 0                   # learned: re-crops after a detection
     torch_threads: int = 1                   # learned: torch.set_num_threads at construction (0: leave)
     mediapipe_model_complexity: int = 1
     mediapipe_min_detection_confidence: float = 0.5

@@ -112,11 +112,18 @@ def test_absent_hand_is_none_and_bad_input_is_refused(hands):
         classify_gesture(np.zeros((20, 2)))
 
 
-def test_missing_keypoints_make_a_finger_uncertain_without_raising(hands):
+def test_missing_keypoints_leave_their_finger_out(hands):
     uv, _ = view(hands["pointing"], (0, 0, 0))
     uv[12] = np.nan                                      # middle tip dropped
     result = classify_gesture(uv)
-    assert result.extension["middle"] == 0.5
+    assert result.extension["middle"] is None and result.gesture == "pointing"
+    uv[16] = np.nan                                      # ring tip too: too little left
+    assert classify_gesture(uv).gesture == "other"
+    open_uv, _ = view(hands["open_palm"], (0, 0, 0))
+    open_uv[20] = np.nan
+    assert classify_gesture(open_uv).gesture == "open_palm"
+    open_uv[8] = np.nan                                  # no index: not an open palm
+    assert classify_gesture(open_uv).gesture == "other"
     uv[:] = np.nan
     assert classify_gesture(uv).gesture == "other"
 

@@ -224,3 +224,59 @@ def test_mediapipe_finds_21_keypoints_on_the_open_palm(renderer, actor):
     assert observation.hand_present
     assert observation.keypoints_px.shape == (21, 2)
     assert np.mean(np.linalg.norm(observation.keypoints_px - uv_true, axis=1)) < 25.0
+
+
+# --- in the station ------------------------------------------------------------------------
+
+def test_in_the_station_it_reports_pointing_while_the_human_points():
+    """Wired to the head camera of a simulated station (as the diagram will),
+    the learned backend reports the scripted pointing gesture."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from give_drake.diagram import target_position
+    from give_drake.human_actor import HumanActor, HumanPhase
+    from give_drake.paths import DEFAULT_SCENARIO
+    from give_drake.scenario import load_scenario
+    from give_drake.station import (MakeGiveStation, home_positions, robot_joint_names,
+                                    station_plant)
+
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    scenario.wrist_camera.enabled = False
+    scenario.human_actor.onset_delay_jitter = 0.0
+    builder = DiagramBuilder()
+    station = builder.AddSystem(MakeGiveStation(scenario))
+    plant = station_plant(station)
+    human = plant.GetModelInstanceByName("human")
+    actor = builder.AddSystem(HumanActor(
+        plant, human, scenario.human_actor, scenario.human.pointing_hand_position,
+        target_position(scenario), scenario.human.handover_palm_position, seed=1))
+    builder.Connect(actor.GetOutputPort("human_desired_state"),
+                    station.GetInputPort("human_desired_state"))
+    X_WC, info = head_camera_parameters(station)
+    config = PerceptionConfig(update_period=1.0 / scenario.head_camera.rate_hz,
+                              update_offset=scenario.time_step)
+    system = builder.AddSystem(HandGestureSystem(config, X_WC, info))
+    builder.Connect(station.GetOutputPort("head_rgb"), system.GetInputPort("rgb_image"))
+    builder.Connect(station.GetOutputPort("head_depth"), system.GetInputPort("depth_image"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    robot = plant.GetModelInstanceByName("r1_lite")
+    q_home = home_positions(robot_joint_names(plant, robot))
+    station.GetInputPort("robot_desired_state").FixValue(
+        station.GetMyContextFromRoot(context), np.concatenate([q_home, 0 * q_home]))
+    simulator = Simulator(diagram, context)
+    seen = []
+    for t in np.arange(0.3, 3.5, 0.2):
+        simulator.AdvanceTo(t)
+        observation = system.GetOutputPort("hand_observation").Eval(
+            system.GetMyContextFromRoot(context))
+        phase = actor.GetOutputPort("phase").Eval(actor.GetMyContextFromRoot(context))
+        seen.append((phase, observation))
+    assert all(obs.hand_present for _, obs in seen)
+    assert all(obs.gesture != "pointing" for phase, obs in seen if phase == HumanPhase.RELAXED)
+    pointing = [obs for phase, obs in seen if phase == HumanPhase.POINTING]
+    assert len(pointing) >= 4 and all(obs.gesture == "pointing" for obs in pointing)
+    last = pointing[-1]
+    assert 0 < t - last.time <= 0.2 and last.keypoints_world is not None
+    tip_W = last.keypoints_world[8]
+    assert np.linalg.norm(tip_W - actor.pointing_origin_W()) < 0.15    # near the index finger
