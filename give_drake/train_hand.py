@@ -309,7 +309,7 @@ def main(argv=None) -> int:
     defaults = HandDataConfig()
     parser.add_argument("--frames", type=int, default=defaults.num_frames)
     parser.add_argument("--workers", type=int, default=defaults.workers)
-    parser.add_argument("--minutes", type=float, default=16.0, help="training wall time")
+    parser.add_argument("--minutes", type=float, default=20.0, help="training wall time")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS)
     parser.add_argument("--resume", type=Path, default=None,
