@@ -85,8 +85,11 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
     SemanticIntentSystem (SIP); returns the ports the policy reads."""
     X_WC, info = head_camera_pose_and_info(scenario, plant)
     human = plant.GetModelInstanceByName("human")
+    # Read each frame right after the camera renders it.
+    perception = dc.replace(scenario.perception, update_period=1.0 / scenario.head_camera.rate_hz,
+                            update_offset=scenario.time_step)
     hand = builder.AddNamedSystem("hand_gesture", HandGestureSystem(
-        scenario.perception, X_WC, info, plant=plant, human_instance=human))
+        perception, X_WC, info, plant=plant, human_instance=human))
     builder.Connect(station.GetOutputPort("head_rgb"), hand.GetInputPort("rgb_image"))
     builder.Connect(station.GetOutputPort("head_depth"), hand.GetInputPort("depth_image"))
     builder.Connect(station.GetOutputPort("body_poses"), hand.GetInputPort("body_poses"))
