@@ -30,3 +30,11 @@ prompt:
   backend: rules
   # The task's two phases (paper 3.3): pointing starts phase 1, the open palm phase 2.
   trigger_gestures: [pointing, open_palm]
+# Control-stack settings tuned with the expert (see give_drake/expert_policy.py):
+# the smoother targets the waypoint one chunk step ahead, so each Ruckig segment
+# runs to (near) its waypoint instead of being cut off half-way; speed and
+# separation monitoring allows ~0.18 m/s at 10 cm from the hand.
+smoother:
+  lookahead: 0.1
+safety:
+  speed_separation: {v_min: 0.10, k: 1.5, d_stop: 0.05}

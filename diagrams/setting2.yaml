@@ -21,3 +21,8 @@ perception:
 prompt:
   backend: rules
   trigger_gestures: [pointing, open_palm]
+# Control-stack settings tuned with the expert, as in handover.yaml.
+smoother:
+  lookahead: 0.1
+safety:
+  speed_separation: {v_min: 0.10, k: 1.5, d_stop: 0.05}
