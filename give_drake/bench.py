@@ -85,7 +85,38 @@ def bench_safety() -> dict:
             "pink_comparison": b.bench_pink_comparison()}
 
 
-SECTIONS = {"station": bench_station}
+def bench_ray(k_values=tuple(range(2, 13)), tolerance_px: float = 15.0) -> dict:
+    """The fixed-K ray (paper eq. 1-2) against the depth-adaptive ray on rendered
+    pointing scenes: 3 target locations x 3 participants, near and far hand.
+
+    Fixed-K endpoints come from the oracle keypoints for every K at once
+    (p'_top = p_base + K (p_tip - p_base)); a hit is an endpoint within
+    ``tolerance_px`` of the pointed fruit's image centre."""
+    import itertools
+
+    from give_drake.pointing_scenes import render_pointing_frame
+
+    out = {}
+    for far in (False, True):
+        frames = [render_pointing_frame(loc, who, far)
+                  for loc, who in itertools.product("ABC", ("seen", "unseen_1", "unseen_2"))]
+        fixed = {}
+        for k in k_values:
+            errors = []
+            for f in frames:
+                kp = f.observation.keypoints_px
+                end = kp[5] + k * (kp[8] - kp[5])
+                errors.append(np.linalg.norm(end - f.target_px))
+            fixed[f"K={k}"] = float(np.mean(np.array(errors) <= tolerance_px))
+        adaptive = float(np.mean([f.endpoint_valid and f.error_px <= tolerance_px for f in frames]))
+        out["far_hand" if far else "near_hand"] = {
+            "cases": len(frames), "depth_adaptive_hit_rate": adaptive,
+            "depth_adaptive_median_error_px": float(np.median([f.error_px for f in frames])),
+            "fixed_k_hit_rate": fixed, "best_fixed_k": max(fixed, key=fixed.get)}
+    return out
+
+
+SECTIONS = {"station": bench_station, "ray": bench_ray}
 
 
 def _optional_sections() -> dict:

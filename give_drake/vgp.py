@@ -60,9 +60,11 @@ class VgpConfig:
     """How the visual prompt is drawn.  Colours are RGB, 0..255."""
 
     mode: str = "ray"                     # none | keypoints | ray | depth_adaptive
-    # Extension factor K (paper eq. 1-2); chosen by bench_prompt.sweep_extension_k
-    # on synthetic head-camera views of the handover table (see that function).
-    extension_k: float = 7.0
+    # Extension factor K (paper eq. 1-2): the best fixed K on rendered pointing
+    # scenes (`python -m give_drake.bench --only ray`: 3 locations x 3
+    # participants, hit = within 15 px of the fruit; K=6 best at 33%, see
+    # BENCHMARKS.md); the synthetic sweep (bench_prompt.sweep_extension_k) gave 7.
+    extension_k: float = 6.0
     bone_color: list[int] = field(default_factory=lambda: [0, 255, 0])
     joint_color: list[int] = field(default_factory=lambda: [255, 0, 0])
     ray_color: list[int] = field(default_factory=lambda: [255, 0, 255])
