@@ -25,7 +25,7 @@ time_step: 0.005
 control_period: 0.01
 duration: 30.0
 perception:
-  backend: oracle   # until models/hand_net.pt is trained (python -m give_drake.train_hand)
+  backend: learned  # the project's hand networks (models/hand_net.pt); oracle | mediapipe
 prompt:
   backend: rules
   # The task's two phases (paper 3.3): pointing starts phase 1, the open palm phase 2.

@@ -17,7 +17,7 @@ human:
   handover_palm_position: [0.92, -0.30, 0.94]
 duration: 30.0
 perception:
-  backend: oracle   # until models/hand_net.pt is trained (python -m give_drake.train_hand)
+  backend: learned  # the project's hand networks (models/hand_net.pt); oracle | mediapipe
 prompt:
   backend: rules
   trigger_gestures: [pointing, open_palm]
