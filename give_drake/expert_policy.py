@@ -18,15 +18,18 @@ Stages (``ExpertStage``):
             descend into the release zone, open, retreat
   DONE      hold
 
-Free moves are straight lines in joint space when the swept collision spheres
-keep ``clearance_margin`` beyond the safety filter's own margins from the chest,
+Free moves are straight lines in joint space (the carry may pass one via
+point: up, then in over the palm) when the swept collision spheres keep
+``clearance_margin`` beyond the safety filter's own margins from the chest,
 head, table and the other fruits (and, when delivering, above the filter's
 above-palm crater); otherwise the Cartesian detour (out in front, across at a
-safe height, down) is used.  Their TCP speed is capped at ``free_tcp_speed``,
-the moves at the fruit and at the palm at ``grasp_tcp_speed`` and
-``palm_tcp_speed`` -- below what the
-filter's speed-and-separation monitoring allows there, so it rarely slows the
-arm and the plan and the arm stay in step.
+safe height, down) is used.  TCP speeds are capped in the TOPP-RA timing:
+``free_tcp_speed`` in free space, ``grasp_tcp_speed`` at the fruit, and near
+the open hand ``ssm_fraction`` of what the filter's speed-and-separation
+monitoring allows at the fruit's distance from the hand (``palm_tcp_speed``
+inside the release funnel) -- so the filter rarely has to slow the arm and the
+arm keeps to the planned path.  When it does slow it, the plan's clock and
+rate follow the arm (``_advance_clock``).
 
 Grasp poses are top-down with the fingers closing along world y (every fruit
 lies along x); the TCP never goes lower than ``pad_clearance`` above what the
