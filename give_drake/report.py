@@ -334,6 +334,14 @@ def throughput_table(runs: list[dict]) -> str:
 
 # --- plots --------------------------------------------------------------------
 
+def _error_bars(rates: list[Rate]) -> list[list[float]]:
+    """Wilson intervals as (below, above) percentage distances from each rate;
+    max(0, ...) because at 0% or 100% the bound can round a hair inside p."""
+    below = [max(0.0, 100 * (r.fraction - r.interval[0])) if r.trials else 0.0 for r in rates]
+    above = [max(0.0, 100 * (r.interval[1] - r.fraction)) if r.trials else 0.0 for r in rates]
+    return [below, above]
+
+
 def _bar_chart(ax, groups: dict[str, dict[str, Rate]], title: str) -> None:
     """Grouped bars: x = stages, one bar per group, Wilson intervals as error bars."""
     import numpy as np
@@ -342,10 +350,8 @@ def _bar_chart(ax, groups: dict[str, dict[str, Rate]], title: str) -> None:
     x = np.arange(len(STAGES))
     for i, (name, rates) in enumerate(groups.items()):
         heights = [100 * rates[s].fraction for s in STAGES]
-        lows = [100 * (rates[s].fraction - rates[s].interval[0]) for s in STAGES]
-        highs = [100 * (rates[s].interval[1] - rates[s].fraction) for s in STAGES]
         ax.bar(x + (i - (len(groups) - 1) / 2) * width, heights, width, label=name,
-               yerr=[lows, highs], capsize=3)
+               yerr=_error_bars([rates[s] for s in STAGES]), capsize=3)
     ax.set_xticks(x, [STAGE_TITLES[s] for s in STAGES])
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate (%)")
@@ -389,10 +395,8 @@ def plot_identify_by_participant(records: list[dict], path: Path,
         by_person = group_by(group, lambda r: trial_of(r).get("participant", "?"))
         rates = [stage_rates(by_person.get(p, []))["identify"] for p in people]
         heights = [100 * r.fraction if r.trials else 0.0 for r in rates]
-        err = [[100 * (r.fraction - r.interval[0]) if r.trials else 0.0 for r in rates],
-               [100 * (r.interval[1] - r.fraction) if r.trials else 0.0 for r in rates]]
         ax.bar(x + (i - (len(methods) - 1) / 2) * width, heights, width, label=method,
-               yerr=err, capsize=3)
+               yerr=_error_bars(rates), capsize=3)
     ax.set_xticks(x, [f"{p}\n({participant_split(p, splits)})" for p in people])
     ax.set_ylim(0, 105)
     ax.set_ylabel("Identify SR (%)")

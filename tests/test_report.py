@@ -239,3 +239,14 @@ def test_write_report_files_and_rebuild_from_results(tmp_path):
 def test_report_cli_without_results_exits_2(tmp_path, capsys):
     assert report.main([str(tmp_path)]) == 2
     assert "results.json" in capsys.readouterr().err
+
+
+def test_plots_survive_all_success_and_all_failure(tmp_path):
+    """At 0% and 100% the Wilson bound can round a hair inside p; the error
+    bars must still be drawable (a 105/105 expert sweep once crashed here)."""
+    records = ([make_record(stages=(True, True, True, True), participant=p)
+                for p in ("seen", "unseen_1", "unseen_2") for _ in range(35)]
+               + [make_record(policy="baseline", stages=(False, False, False, False))
+                  for _ in range(30)])
+    report.write_report(tmp_path, records, title="extremes")
+    assert (tmp_path / "staged_success.png").read_bytes()[:4] == b"\x89PNG"
