@@ -51,8 +51,8 @@ def bench_station(duration: float = 20.0) -> dict:
 
 
 def _render_times(give, repeats: int = 20) -> dict:
-    """Median time to render one image from each camera (the sensor inside
-    RgbdSensorDiscrete renders; the discrete wrapper only holds the result)."""
+    """Median time to render one image from each camera (the RgbdSensor
+    renders; the zero-order holds after it only keep the result)."""
     context = give.diagram.CreateDefaultContext()
     plant_context = give.plant.GetMyContextFromRoot(context)
     robot = give.plant.GetModelInstanceByName("r1_lite")
@@ -60,7 +60,7 @@ def _render_times(give, repeats: int = 20) -> dict:
     out = {}
     for camera_name, kinds in (("head_camera", ("color", "depth", "label")),
                                ("wrist_camera", ("color",))):
-        sensor = give.station.GetSubsystemByName(camera_name).sensor()
+        sensor = give.station.GetSubsystemByName(camera_name)
         sensor_context = sensor.GetMyContextFromRoot(context)
         for kind in kinds:
             port = {"color": sensor.color_image_output_port(),

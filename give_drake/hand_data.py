@@ -195,7 +195,7 @@ def head_camera_model(station, plant, context) -> tuple[RigidTransform, np.ndarr
     sensor sits on the head link with X_PB = I)."""
     plant_context = plant.GetMyContextFromRoot(context)
     X_WC = plant.GetFrameByName(HEAD_CAMERA_LINK).CalcPoseInWorld(plant_context)
-    sensor = station.GetSubsystemByName("head_camera").sensor()
+    sensor = station.GetSubsystemByName("head_camera")
     K = sensor.default_color_render_camera().core().intrinsics().intrinsic_matrix()
     return X_WC, np.array(K)
 
@@ -223,7 +223,7 @@ class StationRenderer:
         self.human = self.plant.GetModelInstanceByName("human")
         self.context = self.station.CreateDefaultContext()
         self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
-        self.sensor = self.station.GetSubsystemByName("head_camera").sensor()
+        self.sensor = self.station.GetSubsystemByName("head_camera")
         self.sensor_context = self.sensor.GetMyContextFromRoot(self.context)
         self.scene_graph = self.station.GetSubsystemByName("scene_graph")
         self.scene_graph_context = self.scene_graph.GetMyMutableContextFromRoot(self.context)

@@ -143,7 +143,7 @@ def head_camera_parameters(station, station_context=None) -> tuple[RigidTransfor
     context = station_context if station_context is not None else station.CreateDefaultContext()
     X_WC = plant.GetFrameByName("camera_head_left_link").CalcPoseInWorld(
         plant.GetMyContextFromRoot(context))
-    sensor = station.GetSubsystemByName("head_camera").sensor()
+    sensor = station.GetSubsystemByName("head_camera")
     return X_WC, sensor.default_color_render_camera().core().intrinsics()
 
 

@@ -11,7 +11,7 @@
   kinematically by the HumanActor, so PD tracking is exact at rest;
 * a head RgbdSensor (RGB, depth, label) on ``camera_head_left_link`` and an RGB
   sensor on ``right_D405_link``, both rendered by Drake's VTK engine at the
-  scenario's camera rate (``RgbdSensorDiscrete``);
+  scenario's camera rate (zero-order holds on the images in use);
 * Meshcat visualisation when a Meshcat is given.
 
 Exported ports (names are the API the rest of the project builds on):
@@ -42,7 +42,10 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, MultibodyPlantConfig)
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
+from pydrake.common.value import AbstractValue
+from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.sensors import (CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U,
+                                    RgbdSensor)
 
 from give_drake.paths import DIAGRAMS_DIR, MODELS_DIR, R1_LITE_URDF, add_give_models_package
 from give_drake.scenario import FRUIT_REST_HEIGHT, CameraConfig, Scenario, ScenarioError
@@ -160,20 +163,40 @@ def participant_for(scenario: Scenario):
     return participants[scenario.human.participant]
 
 
-def _add_cameras(builder, plant, scenario: Scenario, robot):
-    head_body = plant.GetBodyByName("camera_head_left_link", robot)
-    wrist_body = plant.GetBodyByName("right_D405_link", robot)
-    cameras = {}
-    for name, cfg, body in (("head", scenario.head_camera, head_body),
-                            ("wrist", scenario.wrist_camera, wrist_body)):
+def _sampled(builder, name: str, port, period: float, model) -> object:
+    """A zero-order hold on ``port``: the image is rendered once per period."""
+    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, AbstractValue.Make(model)))
+    builder.Connect(port, hold.get_input_port())
+    return hold.get_output_port()
+
+
+def _add_cameras(builder, plant, scene_graph, scenario: Scenario, robot) -> dict:
+    """RgbdSensors on the head and wrist camera links, each image sampled at the
+    camera's rate.  Only the images in use are held -- RgbdSensorDiscrete would
+    also hold a 16-bit depth image, rendering depth twice per frame -- so each
+    frame costs one colour render (and one depth / label render for the head)."""
+    bodies = {"head": "camera_head_left_link", "wrist": "right_D405_link"}
+    configs = {"head": scenario.head_camera, "wrist": scenario.wrist_camera}
+    ports = {}
+    for name, cfg in configs.items():
         if not cfg.enabled:
             continue
-        sensor = make_camera(cfg, plant.GetBodyFrameIdOrThrow(body.index()))
-        discrete = builder.AddNamedSystem(
-            f"{name}_camera", RgbdSensorDiscrete(sensor, 1.0 / cfg.rate_hz,
-                                                 render_label_image=cfg.label_image))
-        cameras[name] = discrete
-    return cameras
+        body = plant.GetBodyByName(bodies[name], robot)
+        sensor = builder.AddNamedSystem(f"{name}_camera", make_camera(
+            cfg, plant.GetBodyFrameIdOrThrow(body.index())))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        period = 1.0 / cfg.rate_hz
+        ports[f"{name}_rgb"] = _sampled(builder, f"{name}_rgb_hold",
+                                        sensor.color_image_output_port(), period, ImageRgba8U())
+        if name == "head":
+            ports["head_depth"] = _sampled(builder, "head_depth_hold",
+                                           sensor.depth_image_32F_output_port(), period,
+                                           ImageDepth32F())
+            if cfg.label_image:
+                ports["head_label"] = _sampled(builder, "head_label_hold",
+                                               sensor.label_image_output_port(), period,
+                                               ImageLabel16I())
+    return ports
 
 
 def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = None,
@@ -203,9 +226,7 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     q_home = home_positions(names)
     plant.SetDefaultPositions(robot, q_home)
 
-    cameras = _add_cameras(builder, plant, scenario, robot)
-    for discrete in cameras.values():
-        builder.Connect(scene_graph.get_query_output_port(), discrete.query_object_input_port())
+    cameras = _add_cameras(builder, plant, scene_graph, scenario, robot)
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
@@ -219,13 +240,8 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
-    if "head" in cameras:
-        builder.ExportOutput(cameras["head"].color_image_output_port(), "head_rgb")
-        builder.ExportOutput(cameras["head"].depth_image_32F_output_port(), "head_depth")
-        if scenario.head_camera.label_image:
-            builder.ExportOutput(cameras["head"].label_image_output_port(), "head_label")
-    if "wrist" in cameras:
-        builder.ExportOutput(cameras["wrist"].color_image_output_port(), "wrist_rgb")
+    for port_name, port in cameras.items():
+        builder.ExportOutput(port, port_name)
     station = builder.Build()
     station.set_name("give_station")
     return station
