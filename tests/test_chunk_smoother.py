@@ -13,11 +13,6 @@ DT = 0.01
 
 
 @pytest.fixture(scope="module")
-def arm():
-    return ArmModel("right")
-
-
-@pytest.fixture(scope="module")
 def q_center(arm):
     result = IkSolver(arm).solve(CENTER, R_DOWN, arm.q_home)
     assert result.success

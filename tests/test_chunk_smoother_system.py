@@ -14,11 +14,6 @@ CENTER = np.array([0.55, -0.3, 0.95])
 
 
 @pytest.fixture(scope="module")
-def arm():
-    return ArmModel("right")
-
-
-@pytest.fixture(scope="module")
 def q_center(arm):
     return IkSolver(arm).solve(CENTER, R_DOWN, arm.q_home).q
 

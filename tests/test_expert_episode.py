@@ -37,11 +37,6 @@ def scenario():
     return s
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel("right")
-
-
 def fruit_poses(scenario):
     heights = {"peach": 0.035, "mango": 0.035, "carrot": 0.015}
     return {p.name: RigidTransform([*scenario.object_xy(p), scenario.table.height + heights[p.name]])

@@ -7,11 +7,6 @@ from planning.robot_model import ArmModel
 R_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])   # tcp x-axis = world -z
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel("right")
-
-
 def assert_reaches(arm, result, position, rotation, config=IkConfig()):
     pose = arm.tcp_pose(result.q)
     assert np.linalg.norm(pose.translation - position) <= config.position_tolerance + 1e-12

@@ -10,11 +10,6 @@ DT = 0.01
 UP = np.array([0.0, 0.0, 1.0])
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def palm_only(arm):
     cfg = SafetyFilterConfig()
     for name in ("table_clearance", "self_clearance", "human_clearance", "speed_separation"):

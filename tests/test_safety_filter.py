@@ -8,11 +8,6 @@ from planning.safety import (FilterInputs, FilterMemory, HumanPoints, PalmState,
 DT = 0.01
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def moving_filter(arm, v0):
     filt = SafetyFilter(arm)
     filt.reset(arm.q_home, v0, gripper=0.1)

@@ -26,11 +26,6 @@ TOL = 1e-7
 COMMAND_STYLES = ("jumps", "oscillation", "sinusoid", "beyond_limits")
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 class TrajectoryChecker:
     """Independent FK of the sphere table and the limit / clearance checks."""
 

@@ -9,11 +9,6 @@ from planning.robot_model import ArmModel
 from planning.safety import HumanPoints, PalmState, SafetyDiagnostics, SafetyFilterConfig
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def fixed_system(arm, config=None, command=None, width=0.1):
     system = SafetyFilterSystem(arm, config)
     context = system.CreateDefaultContext()

@@ -8,11 +8,6 @@ from planning.safety.constraints.gripper_interlock import GripperInterlock, Grip
 UP = np.array([0.0, 0.0, 1.0])
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def test_holding_is_delivering_or_squeezing():
     cfg = GripperInterlockConfig()
     assert is_holding(0.0, 0.06, False, cfg)            # closed on a fruit

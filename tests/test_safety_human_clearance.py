@@ -9,11 +9,6 @@ from planning.safety.constraints.human_clearance import HumanClearance, HumanCle
 DT = 0.01
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def clearance_only(arm, **changes):
     cfg = SafetyFilterConfig()
     for name in ("table_clearance", "self_clearance", "above_palm", "speed_separation"):

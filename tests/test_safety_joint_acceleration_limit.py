@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from safety_helpers import isolated_filter
 
 from planning.robot_model import ArmModel
 from planning.safety import FilterInputs, FilterMemory, HumanPoints, PalmState, SafetyFilter, SafetyFilterConfig
@@ -8,16 +9,6 @@ from planning.safety.constraints.joint_acceleration_limit import JointAccelerati
 DT = 0.01
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
-def isolated_filter(arm):
-    cfg = SafetyFilterConfig()
-    for name in ("table_clearance", "self_clearance", "human_clearance", "above_palm", "speed_separation"):
-        getattr(cfg, name).enabled = False
-    return SafetyFilter(arm, cfg)
 
 
 def test_bounds_are_one_step_of_a_max_around_the_previous_velocity(arm):

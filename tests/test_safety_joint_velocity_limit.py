@@ -1,21 +1,12 @@
 import numpy as np
 import pytest
+from safety_helpers import isolated_filter
 
 from planning.robot_model import ArmModel
 from planning.safety import FilterInputs, FilterMemory, HumanPoints, PalmState, SafetyFilter, SafetyFilterConfig
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
-def isolated_filter(arm):
-    cfg = SafetyFilterConfig()
-    for name in ("table_clearance", "self_clearance", "human_clearance", "above_palm", "speed_separation"):
-        getattr(cfg, name).enabled = False
-    return SafetyFilter(arm, cfg)
 
 
 def run_velocity_command(filt, arm, v_cmd, steps):

@@ -7,11 +7,6 @@ from planning.safety.constraints.base import StepState
 from planning.safety.constraints.self_clearance import SelfClearance, body_boxes
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def self_only(arm):
     cfg = SafetyFilterConfig()
     for name in ("table_clearance", "human_clearance", "above_palm", "speed_separation"):

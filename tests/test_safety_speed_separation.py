@@ -9,11 +9,6 @@ from planning.safety.constraints.speed_separation import (DIRECTION_SETS, SpeedS
 DT = 0.01
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def speed_only(arm):
     cfg = SafetyFilterConfig()
     for name in ("table_clearance", "self_clearance", "human_clearance", "above_palm"):

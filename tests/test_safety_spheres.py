@@ -5,11 +5,6 @@ from planning.robot_model import ArmModel
 from planning.safety.spheres import ARM_SPHERES, GROUPS, RobotSpheres, SphereSpec, resampled_spheres
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def test_jacobians_match_finite_differences(arm):
     spheres = RobotSpheres(arm)
     q = arm.q_home + np.array([0.2, -0.1, -0.3, 0.2, 0.4, -0.5])

@@ -6,11 +6,6 @@ from planning.safety import FilterInputs, FilterMemory, HumanPoints, PalmState, 
 from planning.safety.constraints.table_clearance import TableClearance, TableClearanceConfig, table_box
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return ArmModel()
-
-
 def table_only(arm):
     cfg = SafetyFilterConfig()
     for name in ("self_clearance", "human_clearance", "above_palm", "speed_separation"):
