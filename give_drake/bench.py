@@ -116,7 +116,34 @@ def bench_ray(k_values=tuple(range(2, 13)), tolerance_px: float = 15.0) -> dict:
     return out
 
 
-SECTIONS = {"station": bench_station, "ray": bench_ray}
+def bench_perception_validation() -> dict:
+    """The paper's perception-validation table (gesture recognition, target
+    grounding, execution suggestion, without and with the visual overlay) for
+    the SIP backends available offline (``rules``), on rendered pointing
+    frames: the peach at A, B, C for each participant; target grounding is
+    judged by the image third (left / center / right) the answer names."""
+    import itertools
+
+    from give_drake.bench_prompt import LabelledFrame, perception_validation_table
+    from give_drake.pointing_scenes import render_pointing_frame
+    from give_drake.sip.backends import make_backend
+    from give_drake.sip.config import PromptConfig
+    from give_drake.vgp import CameraIntrinsics, VgpConfig
+
+    frames = []
+    for location, who in itertools.product("ABC", ("seen", "unseen_1", "unseen_2")):
+        f = render_pointing_frame(location, who, far=False)
+        side = ("left", "center", "right")[min(2, int(3 * f.target_px[0] / f.rgb.shape[1]))]
+        frames.append(LabelledFrame(rgb=f.rgb, hand=f.observation, gesture="pointing",
+                                    expected_action="pick", target_side=side, depth=f.depth))
+    intrinsics = CameraIntrinsics(width=640, height=480, fx=240 / np.tan(np.radians(73.51) / 2),
+                                  fy=240 / np.tan(np.radians(73.51) / 2), cx=320.0, cy=240.0)
+    return {"rules": perception_validation_table(
+        frames, make_backend(PromptConfig(backend="rules")), VgpConfig(mode="ray"), intrinsics)}
+
+
+SECTIONS = {"station": bench_station, "ray": bench_ray,
+            "perception_validation": bench_perception_validation}
 
 
 def _optional_sections() -> dict:

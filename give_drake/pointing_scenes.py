@@ -31,6 +31,8 @@ class PointingFrame:
     endpoint_px: np.ndarray        # (u, v) of the drawn ray's end
     endpoint_valid: bool
     target_px: np.ndarray          # the pointed fruit's centre in the image
+    rgb: np.ndarray | None = None  # the rendered head image (H x W x 3)
+    depth: np.ndarray | None = None
 
     @property
     def error_px(self) -> float:
@@ -85,4 +87,6 @@ def render_pointing_frame(location: str, participant: str, far: bool,
     u, v, valid = vgp.GetOutputPort("ray_endpoint_px").Eval(vgp.GetMyContextFromRoot(context))
     p_C = X_WC.inverse() @ target_position(scenario)
     target_px = (info.intrinsic_matrix() @ (p_C / p_C[2]))[:2]
-    return PointingFrame(observation, np.array([u, v]), bool(valid), target_px)
+    rgb = station.GetOutputPort("head_rgb").Eval(station_context).data[:, :, :3].copy()
+    depth = station.GetOutputPort("head_depth").Eval(station_context).data[:, :, 0].copy()
+    return PointingFrame(observation, np.array([u, v]), bool(valid), target_px, rgb, depth)
