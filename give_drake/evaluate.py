@@ -44,6 +44,7 @@ from give_drake import report
 from give_drake.episode import SETTING_FILES, TrialSpec, run_trial, trial_scenario
 from give_drake.paths import DEFAULT_SCENARIO, DIAGRAMS_DIR, REPO_ROOT
 from give_drake.scenario import FRUITS, ScenarioError, check_scenario_data, load_scenario
+from give_drake.simulate import jsonable
 
 SUITES_DIR = DIAGRAMS_DIR / "suites"
 
@@ -262,15 +263,7 @@ def run_job(job: dict) -> dict:
     record["block"] = job["block"]
     record["eval_duration"] = job["duration"]
     record["worker_wall_s"] = time.perf_counter() - start
-    return json.loads(json.dumps(record, default=_jsonable))
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return str(value)
+    return json.loads(json.dumps(record, default=jsonable))
 
 
 def _share_cores_between_workers(workers: int) -> None:
@@ -380,7 +373,7 @@ def load_done(episodes_dir: Path, jobs: list[Job]) -> dict[str, dict]:
 def write_json(path: Path, data) -> None:
     """Write atomically, so an interrupted sweep never leaves half a file behind."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable))
+    tmp.write_text(json.dumps(data, indent=2, default=jsonable))
     tmp.replace(path)
 
 

@@ -130,7 +130,7 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False) -> d
         video = give.video
         record["head_video"] = ({"file": "head.mp4", "frames": video.frames,
                                  "keyframes": video.keyframes} if video else None)
-        (out_dir / "episode.json").write_text(json.dumps(record, indent=2, default=_jsonable))
+        (out_dir / "episode.json").write_text(json.dumps(record, indent=2, default=jsonable))
     return record
 
 
@@ -141,10 +141,11 @@ def _recorders(scenario, out_dir: Path):
                          HeadVideoSink(out_dir, scenario.head_camera.rate_hz))}
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``json.dumps`` default for episode records: numpy values become plain ones."""
     if isinstance(value, np.ndarray):
         return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     return str(value)
 
