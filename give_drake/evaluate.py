@@ -3,7 +3,7 @@
     python -m give_drake.evaluate [--scenario FILE] [--policy NAME] [--trials N] [--seed S]
                                   [--out DIR] [--workers K] [--executor local|ray]
                                   [--ray-address ADDR] [--duration D] [--blocks A,B]
-                                  [--baseline DIR] [--no-cameras]
+                                  [--baseline DIR] [--no-cameras] [--set section.field=value ...]
 
 ``--scenario`` is a scenario file (N trials of it, seeds varying) or a suite file
 (``give_drake.evaluation.suite``).  Episodes run in K spawned processes
@@ -19,8 +19,8 @@ from pathlib import Path
 
 from give_drake.common.paths import DEFAULT_SCENARIO
 from give_drake.evaluation import report
-from give_drake.evaluation.suite import (EvaluateError, Suite, check_policies, is_suite_file, load_suite,
-                                         scenario_as_suite, suite_jobs)
+from give_drake.evaluation.suite import (EvaluateError, Suite, check_overrides, check_policies,
+                                         is_suite_file, load_suite, scenario_as_suite, suite_jobs)
 from give_drake.evaluation.sweep import baseline_rate, default_out_dir, run_sweep
 
 # --- command line -------------------------------------------------------------
@@ -48,6 +48,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="comma-separated suite blocks to run (default: all not optional)")
     parser.add_argument("--baseline", type=Path, default=None,
                         help="an earlier evaluate folder whose throughput is the scaling reference")
+    parser.add_argument("--set", dest="settings", action="append", default=[],
+                        metavar="SECTION.FIELD=VALUE",
+                        help="override a scenario field in every trial, e.g. --set vgp.mode=none "
+                             "(repeatable; checked like the YAML; the trial's own target, location, "
+                             "participant and policy still win)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-cameras", action="store_true",
                         help="render nothing (no perception or prompting): for the privileged "
@@ -76,6 +81,8 @@ def build_suite(args: argparse.Namespace) -> Suite:
         suite.seed = args.seed
     if args.duration is not None:
         suite.duration = args.duration
+    suite.overrides = [*suite.overrides, *args.settings]
+    check_overrides(suite)
     return suite
 
 

@@ -17,6 +17,7 @@ at the images, so its sweeps run several times faster without them.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import dataclasses as dc
 import json
 import logging
@@ -44,18 +45,25 @@ class TrialSpec:
     far_hand: bool = False
     scenario_file: str = ""            # overrides the setting's default file
     cameras: bool = True               # False: no rendering (privileged policies only)
+    overrides: list = dc.field(default_factory=list)   # "section.field=value" (--set), applied at load
 
     def key(self) -> str:
         """Stable identifier (used to resume interrupted sweeps)."""
         far = "-far" if self.far_hand else ""
         nocam = "" if self.cameras else "-nocam"
+        overrides = f"-set{_digest(self.overrides)}" if self.overrides else ""
         return (f"s{self.setting}-{self.target}-{self.location}-{self.participant}"
-                f"-{self.policy}{far}{nocam}-seed{self.seed}")
+                f"-{self.policy}{far}{nocam}{overrides}-seed{self.seed}")
+
+
+def _digest(overrides: list) -> str:
+    """Short stable digest of the overrides (they change the episode, so the key)."""
+    return hashlib.sha1("\n".join(overrides).encode()).hexdigest()[:8]
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
     path = Path(spec.scenario_file) if spec.scenario_file else DIAGRAMS_DIR / SETTING_FILES[spec.setting]
-    scenario = load_scenario(path)
+    scenario = load_scenario(path, settings=spec.overrides)
     if spec.target not in FRUITS:
         raise ScenarioError(f"trial {spec.key()}: unknown target '{spec.target}'")
     if spec.location not in scenario.locations:

@@ -65,6 +65,8 @@ class Suite:
     policies: list[str] = dc.field(default_factory=lambda: ["expert"])
     seed: int = 0
     duration: float = 0.0               # simulated seconds per episode; 0 = the scenario's
+    # "section.field=value" applied to every trial's scenario (evaluate --set), e.g. vgp.mode=none
+    overrides: list[str] = dc.field(default_factory=list)
     blocks: list[SuiteBlock] = dc.field(default_factory=list)
 
 
@@ -155,6 +157,19 @@ def check_suite(suite: Suite) -> None:
                                         f"'{person}' (known: {', '.join(known)})")
 
 
+def check_overrides(suite: Suite) -> None:
+    """Every override applies to every block's scenario, checked like the YAML."""
+    if not suite.overrides:
+        return
+    for block in suite.blocks:
+        for setting in block.settings:
+            path = block.scenario_file or DIAGRAMS_DIR / SETTING_FILES[setting]
+            try:
+                load_scenario(path, settings=suite.overrides)
+            except ScenarioError as e:
+                raise EvaluateError(str(e)) from None
+
+
 def check_policies(policies: list[str]) -> None:
     """Every policy name is a known backend (before any episode or folder is made)."""
     for i, name in enumerate(policies):
@@ -221,7 +236,8 @@ def block_jobs(block: SuiteBlock, suite: Suite, policies: list[str]) -> list[Job
             for policy in policies:
                 spec = TrialSpec(setting=setting, target=target, location=location,
                                  participant=person, policy=policy, seed=seed,
-                                 far_hand=block.far_hand, scenario_file=block.scenario_file)
+                                 far_hand=block.far_hand, scenario_file=block.scenario_file,
+                                 overrides=list(suite.overrides))
                 jobs.append(Job(dc.asdict(spec), block.name, suite.duration))
     return jobs
 

@@ -114,6 +114,7 @@ def _results_meta(suite: Suite, out_dir: Path, run_stats: dict) -> dict:
         previous = json.loads((out_dir / "results.json").read_text())["meta"]["runs"]
     except (OSError, ValueError, KeyError):
         pass
-    return {"suite": dc.asdict(suite), "title": f"GIVE evaluation: {suite.name}",
+    overrides = f" ({', '.join(suite.overrides)})" if suite.overrides else ""
+    return {"suite": dc.asdict(suite), "title": f"GIVE evaluation: {suite.name}{overrides}",
             "table_blocks": {b.name: list(b.tables) for b in suite.blocks},
             "participant_splits": participant_splits(suite), "runs": previous + [run_stats]}

@@ -18,6 +18,7 @@ from give_drake.common.types import FRUITS
 from give_drake.perception.config import BACKEND_FACTORIES as PERCEPTION_BACKENDS
 from give_drake.policy.config import POLICY_BACKENDS
 from give_drake.prompt.config import SIP_BACKEND_FACTORIES
+from give_drake.prompt.config import validate_config as validate_vgp_config
 from give_drake.common.types import FRUIT_FOOTPRINT_RADIUS
 from give_drake.scenario.config import ObjectPlacement, Scenario, ScenarioError
 from give_drake.scenario.participants import scenario_participant
@@ -52,6 +53,10 @@ def check_semantics(s: Scenario) -> None:
     check_backends(s)
     if s.setting not in (1, 2):
         raise ScenarioError(f"field 'setting' must be 1 or 2, got {s.setting}")
+    try:                        # the YAML loader sets fields after __post_init__ ran on defaults
+        validate_vgp_config(s.vgp)
+    except ValueError as e:
+        raise ScenarioError(f"field 'vgp': {e}") from None
     openpi_error = s.policy.openpi.validation_error()
     if s.policy.backend == "openpi" and openpi_error:
         raise ScenarioError(f"field 'policy.openpi.{openpi_error}")

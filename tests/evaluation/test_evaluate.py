@@ -211,3 +211,27 @@ def test_ray_executor_matches_local(sweep_dir, tmp_path):
                                   "--out", str(tmp_path)]) == 0
     assert ([stable_part(r) for r in results(tmp_path)]
             == [stable_part(r) for r in results(sweep_dir)])
+
+
+def test_set_overrides_reach_every_trial_scenario_and_change_the_keys():
+    from give_drake.diagram.episode import TrialSpec, trial_scenario
+    base = evaluate.build_suite(evaluate.parse_args(["--scenario", str(SUITES_DIR / "paper.yaml")]))
+    args = evaluate.parse_args(["--scenario", str(SUITES_DIR / "paper.yaml"), "--policy", "grounded",
+                                "--set", "vgp.mode=keypoints", "--set", "vgp.extension_k=4"])
+    jobs = suite_jobs(evaluate.build_suite(args))
+    assert jobs and all(j.trial["overrides"] == ["vgp.mode=keypoints", "vgp.extension_k=4"] for j in jobs)
+    assert {j.key for j in jobs}.isdisjoint({j.key for j in suite_jobs(base)})
+    scenario = trial_scenario(TrialSpec(**jobs[0].trial))
+    assert (scenario.vgp.mode, scenario.vgp.extension_k) == ("keypoints", 4.0)
+    assert scenario.policy.backend == "grounded"
+
+
+@pytest.mark.parametrize("setting, message", [("vgp.mode=laser", "VgpConfig.mode must be one of"),
+                                              ("vgp.colour=red", "unknown field 'vgp.colour'")])
+def test_bad_set_exits_2_with_one_line_and_no_folder(setting, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert evaluate.main(["--scenario", str(SUITES_DIR / "smoke.yaml"), "--set", setting,
+                          "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    assert not out.exists()
