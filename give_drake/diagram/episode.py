@@ -179,7 +179,8 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False,
     simulator.Initialize()
     wall_start = time.perf_counter()
     with interrupt_flag(catch_interrupt) as interrupted:
-        advance(simulator, scenario.duration, interrupted, progress)
+        advance(simulator, scenario.duration, interrupted, progress,
+                finished=_handover_end(give, simulator, scenario.end_after_handover_s))
     wall = time.perf_counter() - wall_start
     context = simulator.get_context()
     sim_time = context.get_time()
@@ -190,6 +191,8 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False,
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else None,
         "interrupted": interrupted.is_set(),
+        "ended_by": ("interrupt" if interrupted.is_set() else
+                     "duration" if sim_time >= scenario.duration - 1e-9 else "handover"),
         "human_phases": give.human_actor.phase_log(context),
     }
     record.update(give.episode_results(context))
@@ -240,19 +243,34 @@ def interrupt_flag(enabled: bool):
         signal.signal(signal.SIGINT, previous)
 
 
-def advance(simulator, duration: float, stop: threading.Event, progress: bool) -> None:
+def advance(simulator, duration: float, stop: threading.Event, progress: bool,
+            finished=lambda: False) -> None:
     """AdvanceTo(duration) in steps of PROGRESS_STEP_S, stopping early once
-    ``stop`` is set; a tqdm bar over simulated seconds when ``progress``."""
+    ``stop`` is set or ``finished()`` is true; a tqdm bar over simulated seconds
+    when ``progress``."""
     from tqdm import tqdm
 
     t = simulator.get_context().get_time()
     with tqdm(total=duration, disable=not progress, leave=True,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
-        while t < duration - 1e-9 and not stop.is_set():
+        while t < duration - 1e-9 and not stop.is_set() and not finished():
             simulator.AdvanceTo(min(t + PROGRESS_STEP_S, duration))
             t = simulator.get_context().get_time()
             bar.n = min(t, duration)
             bar.refresh()
+
+
+def _handover_end(give, simulator, linger_s: float):
+    """``finished()`` for ``advance``: true ``linger_s`` after the monitor saw the
+    handover complete (never with a negative ``linger_s`` or no monitor)."""
+    if linger_s < 0 or give.monitor is None:
+        return lambda: False
+
+    def finished() -> bool:
+        context = simulator.get_context()
+        t_handover = give.monitor.handover_time(context)
+        return t_handover is not None and context.get_time() >= t_handover + linger_s - 1e-9
+    return finished
 
 
 def _write_outputs(give, meshcat, record: dict, out_dir: Path) -> None:

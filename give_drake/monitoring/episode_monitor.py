@@ -418,6 +418,16 @@ class EpisodeMonitor(LeafSystem):
     def config(self) -> MonitorConfig:
         return copy.deepcopy(self._config)
 
+    def handover_time(self, context) -> float | None:
+        """Simulated time the handover completed (the target rested on the palm
+        after the react stage), or None; root or own context."""
+        try:
+            self.ValidateContext(context)
+        except RuntimeError:
+            context = self.GetMyContextFromRoot(context)
+        m = self._metrics(context)
+        return m.handover_time if m.handover else None
+
     def results(self, context) -> dict:
         """The episode record: stages, flags, timings (JSON-friendly); accepts this
         system's context or the root context of a diagram holding it."""

@@ -104,6 +104,10 @@ class Scenario:
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
     time_step: float = 0.005
     duration: float = 20.0
+    # End the episode this long after the handover completed (the fruit rested on
+    # the palm): nothing later changes the stages, so sweeps stop paying for idle
+    # seconds.  Negative: always run the whole duration.
+    end_after_handover_s: float = 1.0
     control_period: float = 0.01
 
     def object_xy(self, placement) -> list:

@@ -200,3 +200,12 @@ def test_expert_episode_reaches_handover_within_joint_limits(scenario, arm):
     assert len(measured) > 1000
     assert np.all(np.abs(measured[:, 6:]) <= lim.v_max * 1.05)
     assert np.all(measured[:, :6] >= lim.q_min - 1e-3) and np.all(measured[:, :6] <= lim.q_max + 1e-3)
+
+
+def test_episode_ends_one_second_after_the_handover():
+    from give_drake.diagram.episode import TrialSpec, run_trial
+    record = run_trial(TrialSpec(cameras=False))
+    handover = record["metrics"]["events"]["handover_time"]
+    assert record["metrics"]["stages"]["handover"] and record["ended_by"] == "handover"
+    assert handover + 1.0 - 1e-6 <= record["sim_time_s"] <= handover + 1.0 + 0.1 + 1e-6
+    assert record["sim_time_s"] < record["scenario"]["duration"]
