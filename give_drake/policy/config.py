@@ -84,3 +84,7 @@ class GroundedConfig:
     min_votes: int = 1                 # pointing frames that grounded an object
     # Palm from the 21 keypoints lifted with depth (palm.py).
     palm_frames: int = 5               # latest open-palm estimates averaged
+    # Prior height of the palm above the table top before the palm is seen: the
+    # lifted fruit is staged at the planner's transit height over it (a prior of
+    # the task, not the scenario's handover position, which the policy never reads).
+    palm_height_prior: float = 0.22

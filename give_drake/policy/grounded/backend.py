@@ -58,6 +58,10 @@ class GroundedBackend(MotionPlanner):
         self.phases = PhaseTracker(scenario.prompt.backend != "none", self.grounded.stable_time)
         super().__init__(scenario, policy, expert)
         self.target = None
+        # Not the scenario's handover position (that is the simulator's truth):
+        # only a height prior until the palm is seen, then the estimate.
+        self.expected_palm = np.array([np.nan, np.nan,
+                                       self.table.height + self.grounded.palm_height_prior])
 
     def reset(self) -> None:
         super().reset()
@@ -119,6 +123,7 @@ class GroundedBackend(MotionPlanner):
         if estimate is not None:
             self._palms = (self._palms + [estimate])[-self.grounded.palm_frames:]
             self.palm = combine_palms(self._palms)
+            self.expected_palm = np.asarray(self.palm.centre, float)
 
     def _deliver(self, obs) -> None:
         """The planner's delivery; until the handover phase starts its clock

@@ -70,3 +70,19 @@ def test_picks_the_grounded_object_when_the_pointing_instruction_arrives(system_
     descend = next(s for s in backend.timeline.segments if s.label == "descend")
     grasp_tcp = backend.arm.tcp_pose(backend.timeline.q_at(descend.end)).translation
     np.testing.assert_allclose(grasp_tcp[:2], FRUITS["mango"][0], atol=0.015)
+
+
+def test_never_reads_the_scenarios_handover_palm_or_target():
+    """The scenario's handover palm and target are the simulator's truth: moving
+    them changes nothing the grounded backend plans from."""
+    from give_drake.policy.config import PolicyConfig
+
+    def backend_for(palm, target):
+        scenario = load_scenario(DEFAULT_SCENARIO)
+        scenario.human.handover_palm_position, scenario.target = palm, target
+        return GroundedBackend(scenario, PolicyConfig())
+    a = backend_for([0.92, -0.30, 0.94], "peach")
+    b = backend_for([0.50, 0.40, 1.60], "carrot")
+    assert a.target is None and b.target is None
+    np.testing.assert_array_equal(a.expected_palm, b.expected_palm)
+    assert a.expected_palm[2] == pytest.approx(load_scenario(DEFAULT_SCENARIO).table.height + 0.22)
