@@ -72,7 +72,11 @@ class GiveDiagram:
                                      "samples": give.pop("arm")}
             results["give"] = give
         if self.diagram.HasSubsystemNamed("policy"):
-            results["policy_error_reason"] = self.system("policy").error_reason(context)
+            policy = self.system("policy")
+            results["policy_error_reason"] = policy.error_reason(context)
+            decision = getattr(policy.backend, "decision_record", None)
+            if decision is not None:
+                results["policy_decision"] = _with_localisation_errors(decision(), self.scenario)
         return results
 
     def close_recorders(self) -> None:
@@ -81,6 +85,17 @@ class GiveDiagram:
 
     def system(self, name: str):
         return self.diagram.GetSubsystemByName(name)
+
+
+def _with_localisation_errors(decision: dict, scenario: Scenario) -> dict:
+    """The decision record plus, per estimated object, the horizontal distance (m)
+    from its estimated centre to where the scenario placed it (the simulator's
+    truth, for the record only: the policy never sees it)."""
+    placed = {p.name: scenario.object_xy(p) for p in scenario.objects}
+    decision["xy_error_m"] = {
+        name: float(np.hypot(*(np.asarray(centre[:2]) - placed[name])))
+        for name, centre in decision.get("estimated_centres", {}).items() if name in placed}
+    return decision
 
 
 def target_position(scenario: Scenario) -> np.ndarray:

@@ -30,6 +30,8 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
+from give_drake.evaluation.failure_causes import CAUSES, pathway_cause
+
 STAGES = ("identify", "grasp", "react", "handover")
 STAGE_TITLES = {"identify": "Identify SR", "grasp": "Grasp SR", "react": "React SR",
                 "handover": "Handover SR"}
@@ -86,7 +88,12 @@ def trial_of(record: dict) -> dict:
 
 
 def method_of(record: dict) -> str:
-    return str(trial_of(record).get("policy", "unknown"))
+    """The policy, with the trial's scenario overrides (``evaluate --set``) if any:
+    ``grounded (vgp.mode=none)``."""
+    trial = trial_of(record)
+    overrides = trial.get("overrides") or []
+    policy = str(trial.get("policy", "unknown"))
+    return f"{policy} ({', '.join(overrides)})" if overrides else policy
 
 
 def metrics_of(record: dict) -> dict:
@@ -280,6 +287,16 @@ def timing_table(records: list[dict]) -> str:
     return markdown_table(header, rows)
 
 
+def failure_cause_table(records: list[dict]) -> str:
+    """Episodes per first broken link of the GIVE pathway
+    (``failure_causes.CAUSES``), one row per method (k/N)."""
+    rows = []
+    for method, group in group_by(records, method_of).items():
+        causes = [pathway_cause(r) for r in group]
+        rows.append([method] + [f"{causes.count(c)}/{len(group)}" for c in CAUSES])
+    return markdown_table(["Method"] + list(CAUSES), rows)
+
+
 def first_failure_table(records: list[dict]) -> str:
     """Episodes per outcome: ``handover`` (success) or the earliest failure flag."""
     reasons = sorted({first_failure(r) for r in records}, key=lambda n: (n != "handover", n))
@@ -441,6 +458,8 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
     section("Timing per component", "timing", timing_table)
     section("Failure flags (episodes with the flag raised)", "flags", failure_flag_table)
     section("Outcome (success, or the earliest failure flag)", "flags", first_failure_table)
+    section("Where failures come from (first broken link of the GIVE pathway)", "flags",
+            failure_cause_table)
     parts.extend(["", "## Sweep throughput", "", throughput_table(runs or []), "",
                   "Plots: staged_success.png, identify_by_participant.png.", ""])
     return "\n".join(parts)

@@ -40,6 +40,9 @@ def test_grounded_reaches_handover_in_the_default_scenario():
                                  "handover": True}, results
     assert not any(results["flags"].values()), results["flags"]
     assert give.system("policy").backend.target == "peach"
+    decision = give.episode_results(context)["policy_decision"]
+    assert decision["target"] == "peach" and decision["votes"]["peach"] >= 1
+    assert decision["xy_error_m"]["peach"] < 0.02 and decision["palm_estimate"] is not None
 
 
 def lifted(give, context) -> bool:

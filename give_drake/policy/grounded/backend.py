@@ -133,6 +133,15 @@ class GroundedBackend(MotionPlanner):
         if not self.phases.handover:
             self.hold_at = next(s.end for s in self.timeline.segments if s.label == "carry")
 
+    def decision_record(self) -> dict:
+        """What it decided from GIVE's outputs, for the episode record: the chosen
+        target, the votes per object, the estimated object centres and palm."""
+        palm = None if self.palm is None else {"centre": self.palm.centre.tolist(),
+                                               "normal": self.palm.normal.tolist()}
+        return {"target": self.target, "stage": self.stage.name, "votes": dict(Counter(self.votes)),
+                "estimated_centres": {n: o.centre_W.tolist() for n, o in self.objects.items()},
+                "palm_estimate": palm}
+
     def _view(self, obs) -> PlanningView:
         poses = {name: RigidTransform(o.centre_W) for name, o in self.objects.items()}
         return PlanningView(obs.time, obs.arm_q, poses, self.palm)
