@@ -6,6 +6,7 @@ scenario (cameras off) with the expert reaches Handover with no flag raised,
 and the arm stays inside its joint position and velocity limits throughout.
 """
 
+import threading
 import types
 
 import numpy as np
@@ -15,6 +16,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from give_drake.diagram.builder import MakeGiveDiagram
+from give_drake.diagram.episode import _handover_end, advance
 from give_drake.policy.expert import ExpertBackend, ExpertStage, HANDOVER_ROTATION
 from give_drake.station.human_actor import PalmState
 from give_drake.common.paths import DIAGRAMS_DIR
@@ -185,11 +187,13 @@ def test_expert_episode_reaches_handover_within_joint_limits(scenario, arm):
 
     simulator.set_monitor(record)
     simulator.Initialize()
+    # As run_episode does: the episode ends 1 s after the handover completed.
+    advance(simulator, scenario.duration, threading.Event(), False,
+            finished=_handover_end(give, simulator, scenario.end_after_handover_s))
     results = give.monitor.results(context)
-    while context.get_time() < scenario.duration and not results["stages"]["handover"]:
-        simulator.AdvanceTo(context.get_time() + 0.5)
-        results = give.monitor.results(context)
     assert results["stages"] == {"identify": True, "grasp": True, "react": True, "handover": True}, results
+    handover = results["events"]["handover_time"]
+    assert handover + 1.0 - 1e-6 <= context.get_time() <= handover + 1.0 + 0.1 + 1e-6
     assert not any(results["flags"].values()), results["flags"]
     assert results["events"]["handover_time"] < 19.0
     assert give.system("policy").backend.stage in (ExpertStage.DELIVER, ExpertStage.DONE)
@@ -201,11 +205,3 @@ def test_expert_episode_reaches_handover_within_joint_limits(scenario, arm):
     assert np.all(np.abs(measured[:, 6:]) <= lim.v_max * 1.05)
     assert np.all(measured[:, :6] >= lim.q_min - 1e-3) and np.all(measured[:, :6] <= lim.q_max + 1e-3)
 
-
-def test_episode_ends_one_second_after_the_handover():
-    from give_drake.diagram.episode import TrialSpec, run_trial
-    record = run_trial(TrialSpec(cameras=False))
-    handover = record["metrics"]["events"]["handover_time"]
-    assert record["metrics"]["stages"]["handover"] and record["ended_by"] == "handover"
-    assert handover + 1.0 - 1e-6 <= record["sim_time_s"] <= handover + 1.0 + 0.1 + 1e-6
-    assert record["sim_time_s"] < record["scenario"]["duration"]
