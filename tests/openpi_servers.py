@@ -45,20 +45,22 @@ def hold_actions(state: np.ndarray) -> np.ndarray:
 
 
 class ScriptedPolicy:
-    """Good replies for ``good_replies`` requests, then ``fault`` (None: good forever)."""
-
-    metadata = {"policy": "scripted"}
+    """Good replies for ``good_replies`` requests, then ``fault`` (None: good forever).
+    ``received`` keeps the sorted keys of every observation."""
 
     def __init__(self, fault: str | None = None, good_replies: int = 0, delay_s: float = 0.0,
-                 server: "ScriptedServer | None" = None):
+                 server: "ScriptedServer | None" = None, metadata: dict | None = None):
         self.fault, self.good_replies, self.delay_s, self.server = fault, good_replies, delay_s, server
+        self.metadata = metadata or {"policy": "scripted"}
         self.requests = 0
+        self.received: list[list[str]] = []
 
     def reset(self) -> None:
         pass
 
     def infer(self, message: dict) -> dict:
         self.requests += 1
+        self.received.append(sorted(message))
         state = np.asarray(message["state"], dtype=np.float32)
         actions = hold_actions(state)
         if self.fault is None or self.requests <= self.good_replies:
@@ -84,16 +86,19 @@ class ScriptedPolicy:
 
 
 class ScriptedServer:
-    """A PolicyServer on a free loopback port serving one ScriptedPolicy per connection."""
+    """A PolicyServer on a free loopback port serving one ScriptedPolicy per connection
+    (announcing ``metadata``)."""
 
-    def __init__(self, fault: str | None = None, good_replies: int = 0, delay_s: float = 0.0):
+    def __init__(self, fault: str | None = None, good_replies: int = 0, delay_s: float = 0.0,
+                 metadata: dict | None = None):
         self.policies: list[ScriptedPolicy] = []
         self._args = (fault, good_replies, delay_s)
+        self._metadata = metadata
         self._server = PolicyServer(self._make_policy, "127.0.0.1", 0)
         self.port = self._server.port
 
     def _make_policy(self) -> ScriptedPolicy:
-        policy = ScriptedPolicy(*self._args, server=self)
+        policy = ScriptedPolicy(*self._args, server=self, metadata=self._metadata)
         self.policies.append(policy)
         return policy
 
@@ -109,11 +114,13 @@ class ScriptedServer:
 
 
 def openpi_scenario_file(tmp_path: Path, port: int, duration: float = 1.1, cameras: bool = False,
-                         **openpi) -> Path:
-    """handover.yaml with the ``openpi`` backend on 127.0.0.1:``port`` (cameras off by default)."""
+                         wrist_camera: bool | None = None, **openpi) -> Path:
+    """handover.yaml with the ``openpi`` backend on 127.0.0.1:``port`` (cameras off by default;
+    the wrist camera follows ``cameras`` unless ``wrist_camera`` says otherwise)."""
     data = yaml.safe_load((DIAGRAMS_DIR / "handover.yaml").read_text())
     data["duration"] = duration
-    data["head_camera"]["enabled"] = data["wrist_camera"]["enabled"] = cameras
+    data["head_camera"]["enabled"] = cameras
+    data["wrist_camera"]["enabled"] = cameras if wrist_camera is None else wrist_camera
     settings = {"host": "127.0.0.1", "port": port, "connect_timeout_s": 1.0,
                 "reply_timeout_s": 1.0, "reconnect_attempts": 1, "reconnect_backoff_s": 0.1}
     data["policy"] = {"backend": "openpi", "openpi": settings | openpi}
@@ -138,11 +145,14 @@ def _healthy(port: int) -> bool:
         return False
 
 
-def start_server(policy: str) -> tuple[subprocess.Popen, int]:
-    port = free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "give_drake.serve_policy", "--policy", policy, "--port", str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def start_server(policy: str, scenario: Path | None = None,
+                 port: int | None = None) -> tuple[subprocess.Popen, int]:
+    """``serve_policy --policy policy`` (with ``--scenario scenario``) on ``port`` (default: a free one)."""
+    port = port or free_port()
+    command = [sys.executable, "-m", "give_drake.serve_policy", "--policy", policy, "--port", str(port)]
+    if scenario is not None:
+        command += ["--scenario", str(scenario)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + STARTUP_S
     while not _healthy(port):
         if process.poll() is not None or time.monotonic() > deadline:

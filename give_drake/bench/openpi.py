@@ -2,12 +2,17 @@
 
 A ``serve_policy --policy hold`` server runs in its own process on 127.0.0.1;
 the client is the ``openpi`` backend's connection, sending the R1-Lite
-observation (3 cameras at 240 x 424 HWC uint8 = 916 kB, state 14, prompt).
+observation (3 cameras at 240 x 424 HWC uint8 = 916 kB, state 14, prompt), and
+the same observation with the GIVE extras (raw 640 x 480 head RGB, float32 depth,
+camera pose, hand with lifted keypoints, ray: + 2.15 MB), which the server
+decodes and checks (``hold`` ignores them).
 
 * round trip per infer: encode + send + server (decode, ``hold`` backend, IK of
   16 waypoints, encode) + receive + decode, median and p90 over ``requests``
   calls, and its share of the policy period (``replan_period``); the client
   process's CPU time per call (less sensitive to other jobs on the machine);
+* the same round trip with the GIVE extras, and the client's cost of adding
+  them to the observation;
 * throughput: requests per second answered with 1 and with 2 clients sending
   back-to-back on their own connections (threads of this process).
 """
@@ -25,7 +30,8 @@ import numpy as np
 SERVER_START_S = 120.0
 
 
-def _policy_observation():
+def _policy_observation(extras: bool = False):
+    from give_drake.common.hand_types import HandObservation
     from give_drake.policy.observation import PolicyObservation
 
     rng = np.random.default_rng(0)
@@ -35,23 +41,31 @@ def _policy_observation():
                             augmented_image=rng.integers(0, 256, (480, 640, 3), dtype=np.uint8),
                             wrist_image=rng.integers(0, 256, (240, 320, 3), dtype=np.uint8),
                             instruction="pick up the peach and hand it to me")
+    if extras:
+        obs.head_rgb = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+        obs.head_depth = rng.uniform(0.3, 3.0, (480, 640)).astype(np.float32)
+        obs.head_camera_pose = np.eye(4)
+        obs.hand = HandObservation(True, rng.uniform(0, 640, (21, 2)), np.ones(21), "pointing", 0.9,
+                                   rng.normal(size=(21, 3)), rng.normal(size=(21, 3)), 0.0)
+        obs.ray_end_px, obs.ray_hit_W = np.array([320.0, 300.0]), np.array([0.7, 0.0, 0.75])
     return obs
 
 
-def _observation():
+def _observation(extras: bool = False):
     from give_drake.policy.openpi.config import OpenpiConfig
     from give_drake.policy.openpi.convention import openpi_observation
 
-    return openpi_observation(_policy_observation(), OpenpiConfig())
+    return openpi_observation(_policy_observation(extras), OpenpiConfig(), extras)
 
 
-def _build_time() -> float:
+def _build_time(extras: bool = False) -> float:
     """Median ms to build the openpi observation (letterbox 640x480 and 320x240 to 240x424)."""
     from give_drake.policy.openpi.config import OpenpiConfig
     from give_drake.policy.openpi.convention import openpi_observation
 
-    obs, config = _policy_observation(), OpenpiConfig()
-    return 1e3 * float(np.median([_timed(lambda: openpi_observation(obs, config)) for _ in range(20)]))
+    obs, config = _policy_observation(extras), OpenpiConfig()
+    return 1e3 * float(np.median([_timed(lambda: openpi_observation(obs, config, extras))
+                                  for _ in range(20)]))
 
 
 def _start_server(port: int) -> subprocess.Popen:
@@ -127,18 +141,25 @@ def _throughput(port: int, message: dict, clients: int, seconds: float) -> float
 def run_all(requests: int = 50, seconds: float = 5.0, port: int = 8765) -> dict:
     from give_drake.policy.config import PolicyConfig
 
-    message = _observation()
+    message, with_extras = _observation(), _observation(extras=True)
     process = _start_server(port)
     try:
         trips = _round_trips(port, message, requests)
+        extra_trips = _round_trips(port, with_extras, requests)
         one = _throughput(port, message, 1, seconds)
         two = _throughput(port, message, 2, seconds)
     finally:
         process.terminate()
         process.wait(timeout=10)
     period = PolicyConfig().replan_period
-    build = _build_time()
+    build, extra_build = _build_time(), _build_time(extras=True)
     return {"observation_build_median_ms": build,
-            "round_trip": trips | {"share_of_policy_period": trips["median_ms"] / (1e3 * period),
-                                   "share_with_build": (trips["median_ms"] + build) / (1e3 * period)},
+            "round_trip": _with_shares(trips, build, period),
+            "observation_with_give_extras_build_median_ms": extra_build,
+            "round_trip_with_give_extras": _with_shares(extra_trips, extra_build, period),
             "throughput_requests_per_s": {"one_client": one, "two_clients": two}}
+
+
+def _with_shares(trips: dict, build_ms: float, period: float) -> dict:
+    return trips | {"share_of_policy_period": trips["median_ms"] / (1e3 * period),
+                    "share_with_build": (trips["median_ms"] + build_ms) / (1e3 * period)}

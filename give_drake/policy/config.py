@@ -21,6 +21,9 @@ POLICY_BACKENDS = {
 PRIVILEGED_BACKENDS = ("expert",)
 # Backends that look at the right wrist image; for the others it is not rendered.
 WRIST_IMAGE_READERS = ("flow", "openpi")
+# Backends that read GIVE's outputs (raw head RGB-D, camera pose, hand, VGP ray); served
+# over openpi's protocol they ask the client for the GIVE extras (policy/openpi/give_extras.py).
+GIVE_EXTRAS_READERS = ("grounded",)
 
 
 @dc.dataclass

@@ -9,7 +9,26 @@ from give_drake.policy.observation import PolicyObservation
 from give_drake.policy.openpi.backend import OpenpiBackend
 from give_drake.policy.openpi.config import OpenpiConfig
 from give_drake.policy.openpi.connection import PolicyServerError
-from openpi_servers import openpi_scenario_file, run_simulate, start_server, stop_server
+from give_drake.scenario import load_scenario
+from openpi_servers import (free_port, openpi_scenario_file, run_simulate, start_server,
+                            stop_server)
+
+HANDOVER_BY_S = 28.0
+
+
+def run_until_handover(scenario, limit: float):
+    """Simulate in 0.5 s steps until the monitor's Handover stage or ``limit`` s."""
+    from pydrake.systems.analysis import Simulator
+
+    from give_drake.diagram.builder import MakeGiveDiagram
+
+    give = MakeGiveDiagram(scenario)
+    simulator = Simulator(give.diagram)
+    simulator.Initialize()
+    context = simulator.get_context()
+    while context.get_time() < limit and not give.monitor.results(context)["stages"]["handover"]:
+        simulator.AdvanceTo(context.get_time() + 0.5)
+    return give, context
 
 
 @pytest.fixture(scope="module")
@@ -44,20 +63,22 @@ def test_server_process_killed_between_requests():
         stop_server(process)
 
 
-# Known gap (issue 16): grounded reads the head depth, the camera pose, the hand keypoints
-# and the VGP ray, which openpi's observation convention does not carry yet, so served
-# over the websocket it holds with policy_error.  Remove the skip once the convention
-# has optional GIVE extras (give/head_depth, give/camera_pose, give/hand, give/ray).
-@pytest.mark.skip(reason="openpi observations do not carry grounded's depth / camera pose / "
-                         "keypoints / ray yet (issue 16 follow-up)")
 def test_episode_via_websocket_to_grounded_reaches_handover(tmp_path):
-    """Acceptance: the station's openpi backend -> serve_policy running ``grounded`` in
-    another process, with cameras (grounded reads the images), reaches Handover."""
-    process, port = start_server("grounded")
+    """Acceptance: the station's openpi backend -> ``serve_policy --policy grounded`` in
+    another process, started with the station's own scenario file, cameras on.  The server
+    asks for the GIVE extras (raw head RGB-D, camera pose, hand, ray) in its metadata, the
+    client sends them, and the served grounded policy reaches Handover.  The episode runs
+    only until Handover (the wrist camera is off: grounded does not look at it)."""
+    port = free_port()
+    scenario_file = openpi_scenario_file(tmp_path, port, duration=HANDOVER_BY_S, cameras=True,
+                                         wrist_camera=False, reply_timeout_s=10.0)
+    process, _ = start_server("grounded", scenario_file, port)
     try:
-        scenario = openpi_scenario_file(tmp_path, port, duration=30.0, cameras=True,
-                                        reply_timeout_s=10.0)
-        record = run_simulate(scenario, tmp_path / "run")
+        give, context = run_until_handover(load_scenario(scenario_file), HANDOVER_BY_S)
+        backend = give.system("policy").backend
+        assert backend.metadata["give_extras"] and backend.metadata["policy"] == "grounded"
     finally:
-        stop_server(process)
-    assert record["metrics"]["stages"]["handover"], record["metrics"]
+        log = stop_server(process)
+    results = give.monitor.results(context)
+    assert not results["flags"]["policy_error"], give.system("policy").error_reason(context)
+    assert results["stages"]["handover"], (results, log[-2000:])

@@ -9,6 +9,13 @@ image), ``left_wrist_0_rgb``, ``right_wrist_0_rgb`` at 240 x 424 HWC uint8, and
 "prompt"}`` (``images_key: ""`` puts the image keys at the top level, DROID-style).
 The station moves only the right arm, so only the right-arm and right-gripper
 columns of an action are executed.
+
+GIVE extras (``give_extras``): the raw head RGB-D frame, the head camera pose, the
+hand observation and the VGP ray, under ``give/`` keys beside the convention's
+(convention.py lists them).  ``auto`` sends them only to a server whose metadata
+asks for them (``"give_extras": true``: ``serve_policy`` serving a backend that
+reads them, e.g. ``grounded``); a real openpi server does not ask, so it gets the
+plain convention.  ``always`` / ``never`` override the metadata.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import dataclasses as dc
 ACTION_SPACES = ("joint_absolute", "joint_delta", "tcp")
 IMAGE_LAYOUTS = ("HWC", "CHW")
 IMAGE_SOURCES = ("head", "right_wrist", "left_wrist")
+GIVE_EXTRAS_MODES = ("auto", "always", "never")
 R1_LITE_IMAGES = {"base_0_rgb": "head", "left_wrist_0_rgb": "left_wrist",
                   "right_wrist_0_rgb": "right_wrist"}
 
@@ -43,6 +51,7 @@ class OpenpiConfig:
     state_key: str = "state"
     prompt_key: str = "prompt"
     time_key: str = "give_drake/sim_time"    # extra key with the simulation time; "" to omit
+    give_extras: str = "auto"                # auto (when the server's metadata asks) | always | never
     # Action mapping.
     actions_key: str = "actions"
     action_space: str = "joint_absolute"     # joint_absolute | joint_delta | tcp
@@ -62,6 +71,8 @@ class OpenpiConfig:
         checks = [
             (self.action_space in ACTION_SPACES,
              f"action_space: '{self.action_space}' is not one of {', '.join(ACTION_SPACES)}"),
+            (self.give_extras in GIVE_EXTRAS_MODES,
+             f"give_extras: '{self.give_extras}' is not one of {', '.join(GIVE_EXTRAS_MODES)}"),
             (self.image_layout in IMAGE_LAYOUTS,
              f"image_layout: '{self.image_layout}' is not one of {', '.join(IMAGE_LAYOUTS)}"),
             (all(v in IMAGE_SOURCES for v in self.image_sources().values()),

@@ -124,7 +124,7 @@ class PolicyConnection:
         """One request; reconnects (with backoff) when the connection was lost."""
         data = self._packer.pack(observation)
         if self._ws is None:
-            self._connect_with_retries()
+            self.connect_with_retries()
         try:
             return self._round_trip(data)
         except ConnectionClosed:
@@ -142,7 +142,8 @@ class PolicyConnection:
             raise PolicyServerError(f"policy server at {self.uri} closed the connection "
                                     "again after reconnecting") from None
 
-    def _connect_with_retries(self) -> None:
+    def connect_with_retries(self) -> None:
+        """Connect; when that fails, ``reconnect`` (with backoff) if any attempts are allowed."""
         try:
             self.connect()
         except PolicyServerError:

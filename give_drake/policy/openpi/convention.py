@@ -4,6 +4,8 @@ Client side: ``openpi_observation`` turns a PolicyObservation into the dict a
 policy server expects, ``chunk_from_actions`` turns the server's ``actions``
 (H x D) into an ActionChunk, refusing a malformed reply with a one-line reason.
 Server side: ``policy_observation`` and ``actions_from_chunk`` are the inverses.
+With ``extras`` the observation also carries the GIVE extras (``give/`` keys,
+give_extras.py) and the server decodes them into the PolicyObservation.
 
 Images are letterboxed to ``image_size_hw``: scaled by s = min(H/h, W/w) and
 centred on black, so the aspect ratio is kept (openpi's clients resize with pad).
@@ -29,6 +31,7 @@ import time
 import cv2
 import numpy as np
 
+from give_drake.policy.openpi import give_extras
 from give_drake.policy.openpi.config import OpenpiConfig
 from give_drake.policy.observation import PolicyObservation
 from planning.action_chunk import FLAT_WIDTHS, GRIPPER_MAX_WIDTH, ActionChunk
@@ -63,8 +66,9 @@ def _source_images(obs) -> dict:
     return {"head": obs.augmented_image, "right_wrist": obs.wrist_image, "left_wrist": None}
 
 
-def openpi_observation(obs, config: OpenpiConfig) -> dict:
-    """PolicyObservation -> openpi observation dict (images uint8, state float32)."""
+def openpi_observation(obs, config: OpenpiConfig, extras: bool = False) -> dict:
+    """PolicyObservation -> openpi observation dict (images uint8, state float32);
+    with ``extras`` also the GIVE fields that are present (``give/`` keys)."""
     if obs.robot_state is None:
         raise ValueError("the openpi backend needs the 14-d robot_state input connected")
     height, width = config.image_size_hw
@@ -82,6 +86,8 @@ def openpi_observation(obs, config: OpenpiConfig) -> dict:
     message[config.prompt_key] = str(obs.instruction)
     if config.time_key:
         message[config.time_key] = float(obs.time)
+    if extras:
+        message.update(give_extras.give_extras(obs))
     return message
 
 
@@ -162,7 +168,8 @@ def _tcp_chunk(actions: np.ndarray, t: float, step: float) -> ActionChunk:
 
 
 def policy_observation(message: dict, config: OpenpiConfig, clock_start: float):
-    """openpi observation dict -> PolicyObservation (no privileged fields).
+    """openpi observation dict -> PolicyObservation (no privileged fields), with the
+    GIVE extras the message carries (give_extras.MalformedExtras when one is bad).
 
     Time: the message's ``time_key`` when present, else wall seconds since
     ``clock_start`` (a client that is not give_drake sends no simulation time).
@@ -181,7 +188,8 @@ def policy_observation(message: dict, config: OpenpiConfig, clock_start: float):
         time=float(t) if t is not None else time.monotonic() - clock_start,
         arm_q=state[RIGHT_ARM_STATE].copy(), arm_v=np.zeros(6), robot_state=state,
         augmented_image=by_source.get("head"), wrist_image=by_source.get("right_wrist"),
-        instruction=str(message.get(config.prompt_key, "")))
+        instruction=str(message.get(config.prompt_key, "")),
+        **give_extras.observation_fields(message))
 
 
 def _hwc(image, layout: str):

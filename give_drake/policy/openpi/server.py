@@ -14,7 +14,11 @@ clients are answered concurrently.
 
 ``BackendPolicy`` adapts a PolicySystem backend: openpi observation ->
 PolicyObservation -> ``backend.act`` -> ActionChunk -> actions in the configured
-action space (joint spaces through IK; see convention.py).
+action space (joint spaces through IK; see convention.py).  A backend that reads
+GIVE's outputs (``GIVE_EXTRAS_READERS``, e.g. ``grounded``) is announced with
+``"give_extras": true`` and ``"give_scenario"`` (the scenario fields it depends
+on) in the metadata, so that the client sends the ``give/`` keys and checks
+that both ends run the same scenario (give_extras.py).
 """
 
 from __future__ import annotations
@@ -45,8 +49,10 @@ LOG = logging.getLogger(__name__)
 class BackendPolicy:
     """One PolicySystem backend behind openpi's ``infer(observation) -> {"actions"}``."""
 
-    def __init__(self, name: str, backend, policy_config, ik):
+    def __init__(self, name: str, backend, policy_config, ik, give_scenario: dict | None = None):
+        """``give_scenario``: announced with ``give_extras: true`` when the backend reads the extras."""
         self.name = name
+        self.give_scenario = give_scenario
         self.backend = backend
         self.policy_config = policy_config
         self.config: OpenpiConfig = policy_config.openpi
@@ -56,12 +62,15 @@ class BackendPolicy:
     @property
     def metadata(self) -> dict:
         c = self.config
-        return {"server": "give_drake", "policy": self.name, "action_space": c.action_space,
+        metadata = {"server": "give_drake", "policy": self.name, "action_space": c.action_space,
                 "action_dim": c.action_dim if c.action_space != "tcp" else 10,
                 "state_dim": STATE_DIM, "step_s": self.policy_config.step,
                 "horizon": c.serve_horizon or self.policy_config.horizon,
                 "images": sorted(c.image_sources()), "image_size_hw": list(c.image_size_hw),
-                "image_layout": c.image_layout}
+                "image_layout": c.image_layout, "give_extras": self.give_scenario is not None}
+        if self.give_scenario is not None:
+            metadata["give_scenario"] = dict(self.give_scenario)
+        return metadata
 
     def reset(self) -> None:
         self.backend.reset()
@@ -181,10 +190,13 @@ def backend_policy_factory(name: str, scenario) -> Callable[[], BackendPolicy]:
 
     The backend is built as the PolicySystem builds it, from the station plant of
     ``scenario`` and ``scenario.policy`` (whose ``openpi`` section sets the action
-    space and image keys the server speaks).
+    space and image keys the server speaks).  One is built and dropped here, so
+    that the imports and caches of a first build (seconds for ``grounded``) are
+    paid before the server listens, not inside a client's connect timeout.
     """
-    from give_drake.policy.config import POLICY_BACKENDS, PRIVILEGED_BACKENDS
+    from give_drake.policy.config import GIVE_EXTRAS_READERS, POLICY_BACKENDS, PRIVILEGED_BACKENDS
     from give_drake.policy.factory import make_backend
+    from give_drake.policy.openpi.give_extras import shared_scenario
     from give_drake.station.builder import MakeGiveStation, station_plant
     from planning.ik import IkSolver
     from planning.robot_model import ArmModel
@@ -200,9 +212,13 @@ def backend_policy_factory(name: str, scenario) -> Callable[[], BackendPolicy]:
         raise NotServable(f"policy.openpi.{error}")
     scenario.policy.backend = name
     plant = station_plant(MakeGiveStation(scenario))
+    give_scenario = shared_scenario(scenario, scenario.policy.step) \
+        if name in GIVE_EXTRAS_READERS else None
 
     def make_policy() -> BackendPolicy:
         backend = make_backend(plant, scenario, scenario.policy)
-        return BackendPolicy(name, backend, scenario.policy, IkSolver(ArmModel("right")))
+        return BackendPolicy(name, backend, scenario.policy, IkSolver(ArmModel("right")),
+                             give_scenario)
 
+    make_policy()          # warm-up before listening: the first build imports and caches (s)
     return make_policy

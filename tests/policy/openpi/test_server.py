@@ -49,6 +49,19 @@ def test_a_bad_observation_gets_the_error_string_then_the_connection_closes(hold
         client.infer(r1_lite_observation())
 
 
+def test_malformed_give_extras_get_a_one_line_error_string(hold_server):
+    connection = PolicyConnection(OpenpiConfig(port=hold_server))
+    try:
+        metadata = connection.connect()
+        assert metadata["give_extras"] is False and "give_scenario" not in metadata  # hold reads none
+        bad = r1_lite_observation() | {"give/head_depth": np.zeros((4, 4), np.uint16)}
+        with pytest.raises(PolicyServerError, match=r"policy server error: MalformedExtras: "
+                                                    r"observation 'give/head_depth' must be an"):
+            connection.infer(bad)
+    finally:
+        connection.close()
+
+
 def test_two_clients_at_once(hold_server):
     replies = []
 
