@@ -114,10 +114,14 @@ class ScriptedServer:
 
 
 def openpi_scenario_file(tmp_path: Path, port: int, duration: float = 1.1, cameras: bool = False,
-                         wrist_camera: bool | None = None, **openpi) -> Path:
+                         wrist_camera: bool | None = None, sections: dict | None = None,
+                         **openpi) -> Path:
     """handover.yaml with the ``openpi`` backend on 127.0.0.1:``port`` (cameras off by default;
-    the wrist camera follows ``cameras`` unless ``wrist_camera`` says otherwise)."""
+    the wrist camera follows ``cameras`` unless ``wrist_camera`` says otherwise); ``sections``
+    updates the file's sections (``{"prompt": {"latency_s": 0.5}}``)."""
     data = yaml.safe_load((DIAGRAMS_DIR / "handover.yaml").read_text())
+    for section, values in (sections or {}).items():
+        data[section] = data.get(section, {}) | values
     data["duration"] = duration
     data["head_camera"]["enabled"] = cameras
     data["wrist_camera"]["enabled"] = cameras if wrist_camera is None else wrist_camera

@@ -1,5 +1,6 @@
 """Episodes whose ``openpi`` backend talks over a real websocket on 127.0.0.1 to
-``python -m give_drake.serve_policy`` in another process, and that process killed."""
+``python -m give_drake.serve_policy`` in another process (``hold``; ``grounded``, which
+reads the GIVE extras), and that process killed."""
 
 import numpy as np
 import pytest
@@ -13,7 +14,12 @@ from give_drake.scenario import load_scenario
 from openpi_servers import (free_port, openpi_scenario_file, run_simulate, start_server,
                             stop_server)
 
-HANDOVER_BY_S = 28.0
+HANDOVER_BY_S = 24.0
+# For speed (the episode is one of the slowest tests): SIP's simulated VLM latency (4.65 s
+# per phase by default) only delays both phases, and the head camera at 5 Hz (not 10) still
+# gives the policy a new frame at each 0.5 s replan.  Handover at 17.5 s of simulation
+# (25 s with the defaults); ~165 s of wall time on the 2-core box at load 6.
+FASTER = {"prompt": {"latency_s": 0.5}, "head_camera": {"rate_hz": 5.0}}
 
 
 def run_until_handover(scenario, limit: float):
@@ -68,10 +74,12 @@ def test_episode_via_websocket_to_grounded_reaches_handover(tmp_path):
     another process, started with the station's own scenario file, cameras on.  The server
     asks for the GIVE extras (raw head RGB-D, camera pose, hand, ray) in its metadata, the
     client sends them, and the served grounded policy reaches Handover.  The episode runs
-    only until Handover (the wrist camera is off: grounded does not look at it)."""
+    only until Handover (the wrist camera is off: grounded does not look at it).  A
+    reply may take ~2 s on a loaded machine (the server plans the grasp and the delivery
+    inside ``infer``), hence the 10 s reply timeout."""
     port = free_port()
     scenario_file = openpi_scenario_file(tmp_path, port, duration=HANDOVER_BY_S, cameras=True,
-                                         wrist_camera=False, reply_timeout_s=10.0)
+                                         wrist_camera=False, sections=FASTER, reply_timeout_s=10.0)
     process, _ = start_server("grounded", scenario_file, port)
     try:
         give, context = run_until_handover(load_scenario(scenario_file), HANDOVER_BY_S)

@@ -55,7 +55,7 @@ def test_malformed_give_extras_get_a_one_line_error_string(hold_server):
         metadata = connection.connect()
         assert metadata["give_extras"] is False and "give_scenario" not in metadata  # hold reads none
         bad = r1_lite_observation() | {"give/head_depth": np.zeros((4, 4), np.uint16)}
-        with pytest.raises(PolicyServerError, match=r"policy server error: MalformedExtras: "
+        with pytest.raises(PolicyServerError, match=r"policy server error: \S*MalformedExtras: "
                                                     r"observation 'give/head_depth' must be an"):
             connection.infer(bad)
     finally:
