@@ -7,6 +7,11 @@ station then runs against it with ``policy: {backend: openpi, openpi: {host, por
 exactly as against an openpi server, and openpi's own ``WebsocketClientPolicy``
 can talk to it.  The scenario's ``policy`` section sets the horizon, step and the
 openpi mapping (action space, image keys).  ``GET /healthz`` answers OK.
+
+The backend is built from ``--scenario``: serve ``grounded`` with the station's own
+scenario file (it reads the head camera's intrinsics, the table, ``vgp.mode`` and
+``prompt.backend`` from it).  Its metadata asks the client for the GIVE extras and
+carries those fields; a client running another scenario refuses the server.
 """
 
 from __future__ import annotations

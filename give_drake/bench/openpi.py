@@ -10,7 +10,9 @@ decodes and checks (``hold`` ignores them).
 * round trip per infer: encode + send + server (decode, ``hold`` backend, IK of
   16 waypoints, encode) + receive + decode, median and p90 over ``requests``
   calls, and its share of the policy period (``replan_period``); the client
-  process's CPU time per call (less sensitive to other jobs on the machine);
+  process's CPU time per call (less sensitive to other jobs on the machine); the
+  encoding alone with a reused ``codec.Packer`` (a fresh ``packb`` of the 3 MB
+  observation with the extras costs ~15 x more: a new buffer each call);
 * the same round trip with the GIVE extras, and the client's cost of adding
   them to the observation;
 * throughput: requests per second answered with 1 and with 2 clients sending
@@ -100,7 +102,8 @@ def _round_trips(port: int, message: dict, requests: int) -> dict:
         server.append(reply["server_timing"]["infer_ms"] / 1e3)
     client_cpu = (time.process_time() - cpu_start) / requests
     connection.close()
-    encode = [_timed(lambda: codec.packb(message)) for _ in range(20)]
+    packer = codec.Packer()                      # reused, as the connection does
+    encode = [_timed(lambda: packer.pack(message)) for _ in range(20)]
     return {"median_ms": 1e3 * float(np.median(totals)), "p90_ms": 1e3 * float(np.percentile(totals, 90)),
             "server_infer_median_ms": 1e3 * float(np.median(server)),
             "client_cpu_ms": 1e3 * client_cpu,
