@@ -63,11 +63,12 @@ class BackendPolicy:
     def metadata(self) -> dict:
         c = self.config
         metadata = {"server": "give_drake", "policy": self.name, "action_space": c.action_space,
-                "action_dim": c.action_dim if c.action_space != "tcp" else 10,
-                "state_dim": STATE_DIM, "step_s": self.policy_config.step,
-                "horizon": c.serve_horizon or self.policy_config.horizon,
-                "images": sorted(c.image_sources()), "image_size_hw": list(c.image_size_hw),
-                "image_layout": c.image_layout, "give_extras": self.give_scenario is not None}
+                    "action_dim": c.action_dim if c.action_space != "tcp" else 10,
+                    "state_dim": STATE_DIM, "step_s": self.policy_config.step,
+                    "horizon": c.serve_horizon or self.policy_config.horizon,
+                    "images": sorted(c.image_sources()), "image_size_hw": list(c.image_size_hw),
+                    "image_layout": c.image_layout,
+                    "give_extras": self.give_scenario is not None}
         if self.give_scenario is not None:
             metadata["give_scenario"] = dict(self.give_scenario)
         return metadata

@@ -48,7 +48,8 @@ def give_observation(t=2.4) -> PolicyObservation:
         ray_hit_W=np.array([0.68, 0.02, 0.75]))
 
 
-def over_the_wire(obs, extras=True, config=OpenpiConfig()) -> PolicyObservation:
+def over_the_wire(obs, extras=True) -> PolicyObservation:
+    config = OpenpiConfig()
     message = codec.unpackb(codec.packb(openpi_observation(obs, config, extras=extras)))
     return policy_observation(message, config, clock_start=0.0)
 
