@@ -16,10 +16,12 @@ from openpi_servers import (free_port, openpi_scenario_file, run_simulate, start
 
 HANDOVER_BY_S = 24.0
 # For speed (the episode is one of the slowest tests): SIP's simulated VLM latency (4.65 s
-# per phase by default) only delays both phases, and the head camera at 5 Hz (not 10) still
-# gives the policy a new frame at each 0.5 s replan.  Handover at 17.5 s of simulation
-# (25 s with the defaults); ~165 s of wall time on the 2-core box at load 6.
-FASTER = {"prompt": {"latency_s": 0.5}, "head_camera": {"rate_hz": 5.0}}
+# per phase by default) and the human's idle start only delay the phases, and the head
+# camera at 5 Hz (not 10) still gives the policy a new frame at each 0.5 s replan.
+# Handover at 16.5 s of simulation (about 25 s with the defaults): 81 s of CPU time
+# (client and server), 173 s of wall time on the shared 2-core box at load 10.
+FASTER = {"prompt": {"latency_s": 0.5}, "head_camera": {"rate_hz": 5.0},
+          "human_actor": {"initial_relaxed_duration": 0.3, "onset_delay_jitter": 0.0}}
 
 
 def run_until_handover(scenario, limit: float):
@@ -75,7 +77,7 @@ def test_episode_via_websocket_to_grounded_reaches_handover(tmp_path):
     asks for the GIVE extras (raw head RGB-D, camera pose, hand, ray) in its metadata, the
     client sends them, and the served grounded policy reaches Handover.  The episode runs
     only until Handover (the wrist camera is off: grounded does not look at it).  A
-    reply may take ~2 s on a loaded machine (the server plans the grasp and the delivery
+    reply may take ~3 s on a loaded machine (the server plans the grasp and the delivery
     inside ``infer``), hence the 10 s reply timeout."""
     port = free_port()
     scenario_file = openpi_scenario_file(tmp_path, port, duration=HANDOVER_BY_S, cameras=True,
