@@ -5,9 +5,11 @@ ray grounded) and the policy's ``policy_decision`` (what it chose, where it
 believed the objects were) are read against the monitor's flags, and the
 *first* link of the chain that broke is named:
 
-``gesture``       the pointing was not understood: no pointing instruction
-                  arrived, or under half of the pointing phase's perception
-                  ticks read ``pointing``;
+``gesture``       a gesture was not understood: no target was chosen because
+                  no pointing instruction arrived or under half of the pointing
+                  phase's perception ticks read ``pointing``; or, after the
+                  grasp, no open-palm instruction arrived and under half of the
+                  open-palm phase's ticks read ``open_palm``;
 ``grounding``     the policy chose another object than the target (the visual
                   pathway: ray, keypoints or fingertip by ``vgp.mode``), or,
                   without a decision record, the monitor saw the gripper go to
@@ -18,7 +20,7 @@ believed the objects were) are read against the monitor's flags, and the
 ``phase``         the handover phase was mistimed: the robot moved or released
                   before the palm was shown (``premature_move`` /
                   ``premature_release``), or no open-palm instruction arrived
-                  after the grasp;
+                  after the grasp although the open palm was read;
 ``motion``        everything else after a correct decision: grasp missed with a
                   good estimate, drop, contact, safety stop, policy error,
                   unreachable target, or time ran out;
@@ -33,7 +35,7 @@ from __future__ import annotations
 
 CAUSES = ("handover", "gesture", "grounding", "localisation", "phase", "motion", "error")
 LOCALISATION_TOLERANCE_M = 0.02     # the gripper's spare opening around a fruit
-POINTING_ACCURACY_FLOOR = 0.5
+ACCURACY_FLOOR = 0.5          # of a phase's ticks reading its gesture
 
 
 def pathway_cause(record: dict) -> str:
@@ -61,14 +63,18 @@ def pathway_cause(record: dict) -> str:
     if decision is not None and (metrics.get("stages") or {}).get("grasp") and \
             (summary.get("gesture_to_instruction_s") or {}).get("open_palm") is None and \
             not any(flags.get(f) for f in ("drop", "human_contact", "safety_stop", "policy_error")):
-        return "phase"
+        return "gesture" if _phase_accuracy(summary, "PALM_OPEN") < ACCURACY_FLOOR else "phase"
     return "motion"
+
+
+def _phase_accuracy(summary: dict, phase: str) -> float:
+    """Share of the human phase's perception ticks that read its gesture."""
+    return ((summary.get("gesture_accuracy") or {}).get(phase) or {}).get("accuracy", 0.0)
 
 
 def _gesture_missed(summary: dict, decision: dict) -> bool:
     """No target chosen because pointing was never understood."""
     if decision.get("target") is not None:
         return False
-    pointing = (summary.get("gesture_accuracy") or {}).get("POINTING") or {}
     instruction = (summary.get("gesture_to_instruction_s") or {}).get("pointing")
-    return instruction is None or pointing.get("accuracy", 0.0) < POINTING_ACCURACY_FLOOR
+    return instruction is None or _phase_accuracy(summary, "POINTING") < ACCURACY_FLOOR

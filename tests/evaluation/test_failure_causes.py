@@ -13,12 +13,13 @@ NO_FLAGS = dict.fromkeys(["wrong_target", "grasp_miss", "drop", "premature_move"
 
 
 def record(stages=None, flags=(), target="peach", decision="default", pointing_s=5.0,
-           palm_s=5.0, pointing_accuracy=1.0, policy="grounded", overrides=()):
+           palm_s=5.0, pointing_accuracy=1.0, palm_accuracy=1.0, policy="grounded", overrides=()):
     stages = dict(STAGES_OK, **(stages or {}))
     r = {"trial": {"policy": policy, "target": target, "overrides": list(overrides)},
          "metrics": {"target": target, "stages": stages,
                      "flags": dict(NO_FLAGS, **dict.fromkeys(flags, True))},
-         "give": {"summary": {"gesture_accuracy": {"POINTING": {"accuracy": pointing_accuracy}},
+         "give": {"summary": {"gesture_accuracy": {"POINTING": {"accuracy": pointing_accuracy},
+                                                   "PALM_OPEN": {"accuracy": palm_accuracy}},
                               "gesture_to_instruction_s": {"pointing": pointing_s,
                                                            "open_palm": palm_s}}}}
     if decision == "default":
@@ -46,7 +47,9 @@ FAILED = {"handover": False}
                                                     "xy_error_m": {"peach": 0.05}}), "localisation"),
     ("right object, good estimate", record({"grasp": False, **FAILED}, ["grasp_miss"]), "motion"),
     ("moved before the palm", record({"react": False, **FAILED}, ["premature_move"]), "phase"),
-    ("no open-palm instruction", record({"react": False, **FAILED}, ["timeout"], palm_s=None), "phase"),
+    ("palm read, no instruction", record({"react": False, **FAILED}, ["timeout"], palm_s=None), "phase"),
+    ("palm never read", record({"react": False, **FAILED}, ["timeout"], palm_s=None,
+                               palm_accuracy=0.0), "gesture"),
     ("dropped", record(FAILED, ["drop"]), "motion"),
 ])
 def test_first_broken_link(case, r, cause):
