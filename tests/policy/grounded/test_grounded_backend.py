@@ -1,6 +1,8 @@
 """The grounded backend in a PolicySystem with the privileged ports unconnected:
 it picks the object the ray grounds once the pointing phase's instruction arrives."""
 
+import types
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -86,3 +88,21 @@ def test_never_reads_the_scenarios_handover_palm_or_target():
     assert a.target is None and b.target is None
     np.testing.assert_array_equal(a.expected_palm, b.expected_palm)
     assert a.expected_palm[2] == pytest.approx(load_scenario(DEFAULT_SCENARIO).table.height + 0.22)
+
+
+def test_the_held_object_waits_off_the_cameras_line_of_sight_to_the_hand():
+    from give_drake.policy.config import PolicyConfig
+    backend = GroundedBackend(load_scenario(DEFAULT_SCENARIO), PolicyConfig())
+    camera, hand = np.array([0.1, 0.0, 1.5]), np.array([1.0, -0.2, 0.95])
+    backend.camera_W = camera
+    assert backend.staging_allowed(camera + 0.6 * (hand - camera))     # no hand seen yet
+    hand_obs = HandObservation(hand_present=True, gesture="pointing",
+                               keypoints_world=np.tile(hand, (21, 1)))
+    backend._track_hand(types.SimpleNamespace(head_camera_pose=None, hand=hand_obs))
+    np.testing.assert_allclose(backend.hand_W, hand)
+    assert backend.staging_allowed(camera + 0.6 * (hand - camera) + [0, 0, 0.3])
+    assert not backend.staging_allowed(camera + 0.6 * (hand - camera) + [0, 0, 0.05])
+    lowered = HandObservation(hand_present=True, gesture="other",
+                              keypoints_world=np.tile(hand - [0, 0, 0.4], (21, 1)))
+    backend._track_hand(types.SimpleNamespace(head_camera_pose=None, hand=lowered))
+    np.testing.assert_allclose(backend.hand_W, hand)        # only a raised hand counts
