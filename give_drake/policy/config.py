@@ -91,7 +91,7 @@ class GroundedConfig:
     # lifted fruit is staged at the planner's transit height over it (a prior of
     # the task, not the scenario's handover position, which the policy never reads).
     palm_height_prior: float = 0.22
-    # While it waits for the open palm the held object stays this far (m) from
-    # the head camera's line of sight to where the hand was last seen, so the
-    # robot does not hide the gesture it waits for.
-    sightline_clearance: float = 0.15
+    # While it waits for the open palm the held object is raised at most this
+    # far (m) above its lift point: held up at the transit height it sits on the
+    # head camera's line of sight to the palm and hides the gesture it waits for.
+    wait_raise_max: float = 0.0

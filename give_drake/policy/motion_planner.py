@@ -257,8 +257,9 @@ class MotionPlanner:
                             tcp_speed=c.palm_tcp_speed)
         return timeline
 
-    def staging_allowed(self, point: np.ndarray) -> bool:
-        """Whether the held object may wait at ``point`` (a hook: always here)."""
+    def staging_allowed(self, point: np.ndarray, lifted: np.ndarray) -> bool:
+        """Whether the held object may wait at ``point`` above its lift point
+        ``lifted`` (a hook: always here)."""
         return True
 
     def _staging_position(self, lifted: np.ndarray, rotation: np.ndarray, q_seed: np.ndarray,
@@ -269,7 +270,7 @@ class MotionPlanner:
         top = max(lifted[2], self.expected_palm[2] + self.config.transit_height)
         for z in np.linspace(top, lifted[2], max(2, int(np.ceil((top - lifted[2]) / 0.02)) + 1)):
             point = np.array([lifted[0], lifted[1], z])
-            if not self.staging_allowed(point):
+            if not self.staging_allowed(point, lifted):
                 continue
             result = self.ik.solve(point, rotation, q_seed)
             if result.success and all(

@@ -23,10 +23,10 @@ At every replan:
      ``stable_time`` s the planner's delivery onto the combined estimate
      starts, its clock stopped over the palm until the handover phase (the
      open-palm instruction) starts: then it lowers and releases.
-  5. While it holds the object and waits for the palm, the object stays off
-     the head camera's line of sight to where the raised (pointing or open)
-     hand was last seen (``staging_allowed``): a robot that hides the hand
-     never sees the palm.
+  5. While it holds the object and waits for the palm, the object stays low,
+     near its lift point (``staging_allowed``): held up at the transit height
+     it sat on the head camera's line of sight to the palm and hid the gesture
+     the robot waited for.
 
 Stages as the expert's (``ExpertStage``): WAIT, GRASP, HOLD, DELIVER, DONE.
 """
@@ -75,8 +75,6 @@ class GroundedBackend(MotionPlanner):
         self.objects: dict = {}           # name -> TableObject, latest estimate
         self._palms: list[tuple] = []
         self.palm = None
-        self.hand_W = None                # where the raised hand was last seen (world)
-        self.camera_W = None
         self.phases.reset()
 
     # --- decisions -------------------------------------------------------------
@@ -84,7 +82,6 @@ class GroundedBackend(MotionPlanner):
         self.advance_clock(obs)
         hand = obs.hand
         gesture = hand.gesture if hand is not None and hand.hand_present else "none"
-        self._track_hand(obs)
         if self.stage == ExpertStage.WAIT and gesture == "pointing":
             self._vote(obs)
         if gesture == "open_palm" and obs.head_camera_pose is not None:
@@ -103,27 +100,10 @@ class GroundedBackend(MotionPlanner):
             self.hold_at = np.inf
         return self.chunk(obs.time)
 
-    def _track_hand(self, obs) -> None:
-        if obs.head_camera_pose is not None:
-            self.camera_W = np.asarray(obs.head_camera_pose)[:3, 3]
-        hand = obs.hand             # a raised hand: where the palm will be shown too
-        if hand is not None and hand.hand_present and hand.keypoints_world is not None \
-                and hand.gesture in ("pointing", "open_palm"):
-            points = np.asarray(hand.keypoints_world, float)
-            points = points[np.all(np.isfinite(points), axis=1)]
-            if len(points):
-                self.hand_W = points.mean(axis=0)
-
-    def staging_allowed(self, point: np.ndarray) -> bool:
-        """Off the line of sight from the head camera to the last seen hand:
-        with c the camera, h the hand and s = clamp((p - c).(h - c) / |h - c|^2, 0, 1),
-        require |p - (c + s (h - c))| >= sightline_clearance."""
-        if self.camera_W is None or self.hand_W is None:
-            return True
-        c, h = self.camera_W, self.hand_W
-        d = h - c
-        s = float(np.clip(np.dot(point - c, d) / max(np.dot(d, d), 1e-12), 0.0, 1.0))
-        return float(np.linalg.norm(point - (c + s * d))) >= self.grounded.sightline_clearance
+    def staging_allowed(self, point: np.ndarray, lifted: np.ndarray) -> bool:
+        """Wait low: at most ``wait_raise_max`` above the lift point (the camera
+        looks down on the palm, so an object held up at palm height hides it)."""
+        return point[2] <= lifted[2] + self.grounded.wait_raise_max + 1e-9
 
     def _segment(self, obs) -> list:
         if obs.head_rgb is None or obs.head_depth is None or obs.head_camera_pose is None:

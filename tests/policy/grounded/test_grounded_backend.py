@@ -1,8 +1,6 @@
 """The grounded backend in a PolicySystem with the privileged ports unconnected:
 it picks the object the ray grounds once the pointing phase's instruction arrives."""
 
-import types
-
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -90,19 +88,13 @@ def test_never_reads_the_scenarios_handover_palm_or_target():
     assert a.expected_palm[2] == pytest.approx(load_scenario(DEFAULT_SCENARIO).table.height + 0.22)
 
 
-def test_the_held_object_waits_off_the_cameras_line_of_sight_to_the_hand():
+def test_the_held_object_waits_low_below_the_cameras_view_of_the_palm():
     from give_drake.policy.config import PolicyConfig
-    backend = GroundedBackend(load_scenario(DEFAULT_SCENARIO), PolicyConfig())
-    camera, hand = np.array([0.1, 0.0, 1.5]), np.array([1.0, -0.2, 0.95])
-    backend.camera_W = camera
-    assert backend.staging_allowed(camera + 0.6 * (hand - camera))     # no hand seen yet
-    hand_obs = HandObservation(hand_present=True, gesture="pointing",
-                               keypoints_world=np.tile(hand, (21, 1)))
-    backend._track_hand(types.SimpleNamespace(head_camera_pose=None, hand=hand_obs))
-    np.testing.assert_allclose(backend.hand_W, hand)
-    assert backend.staging_allowed(camera + 0.6 * (hand - camera) + [0, 0, 0.3])
-    assert not backend.staging_allowed(camera + 0.6 * (hand - camera) + [0, 0, 0.05])
-    lowered = HandObservation(hand_present=True, gesture="other",
-                              keypoints_world=np.tile(hand - [0, 0, 0.4], (21, 1)))
-    backend._track_hand(types.SimpleNamespace(head_camera_pose=None, hand=lowered))
-    np.testing.assert_allclose(backend.hand_W, hand)        # only a raised hand counts
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    backend = GroundedBackend(scenario, PolicyConfig())
+    lifted = np.array([0.715, -0.195, 0.913])
+    assert backend.staging_allowed(lifted, lifted)
+    assert not backend.staging_allowed(lifted + [0, 0, 0.05], lifted)
+    scenario.grounded.wait_raise_max = 0.1
+    assert GroundedBackend(scenario, PolicyConfig(), scenario.grounded).staging_allowed(
+        lifted + [0, 0, 0.05], lifted)
