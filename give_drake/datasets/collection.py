@@ -330,6 +330,7 @@ def episode_scenario(job: dict):
     fps = job["fps"]
     scenario.head_camera.rate_hz = scenario.wrist_camera.rate_hz = fps
     scenario.wrist_camera.only_when_consumed = False      # the dataset records it
+    scenario.head_camera.depth_on_demand = False          # and the depth of every frame
     scenario.perception.update_period = 1.0 / fps
     if job["perception"]:
         scenario.perception.backend = job["perception"]

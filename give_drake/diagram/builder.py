@@ -30,9 +30,11 @@ from give_drake.prompt.visual_prompt_system import VisualPromptSystem
 from give_drake.control.safety_signals import SafetyStopSignal
 from give_drake.control.human_for_safety import TrueHumanForSafety
 from give_drake.control.safety_filter_system import SafetyFilterSystem
-from give_drake.policy.config import PRIVILEGED_BACKENDS
+from give_drake.policy.config import DEPTH_EVERY_FRAME, PRIVILEGED_BACKENDS
+from give_drake.policy.policy_image_system import PolicyImageSystem
 from give_drake.policy.policy_system import PolicySystem
 from planning.robot_model import ArmModel
+from give_drake.diagram.depth_demand import DepthDemand
 from give_drake.diagram.image_recorder import ImageRecorder
 from give_drake.diagram.give_record import GiveLog, give_section
 from give_drake.diagram.give_recorder import AddGiveRecorder
@@ -109,6 +111,12 @@ def head_camera_pose_and_info(scenario, plant):
     return head_camera_pose(plant), head_camera_info(scenario.head_camera)
 
 
+def depth_on_demand(scenario: Scenario) -> bool:
+    """Whether the head depth is rendered only after frames with a hand
+    (DepthDemand); the grounded policy localises the fruits in every frame's depth."""
+    return scenario.head_camera.depth_on_demand and scenario.policy.backend not in DEPTH_EVERY_FRAME
+
+
 def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
     """head camera -> HandGestureSystem -> VisualPromptSystem (VGP) and
     SemanticIntentSystem (SIP); returns the ports the policy reads."""
@@ -131,7 +139,11 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
     builder.Connect(station.GetOutputPort("head_rgb"), sip.GetInputPort("rgb_image"))
     builder.Connect(vgp.GetOutputPort("augmented_image"), sip.GetInputPort("augmented_image"))
     builder.Connect(vgp.GetOutputPort("ray_endpoint_px"), sip.GetInputPort("ray_endpoint_px"))
+    policy_image = builder.AddNamedSystem("policy_head_image",
+                                          PolicyImageSystem(scenario.policy.image_size_hw))
+    builder.Connect(vgp.GetOutputPort("augmented_image"), policy_image.GetInputPort("image"))
     ports = {"hand_observation": hand.GetOutputPort("hand_observation"),
+             "policy_head_image": policy_image.GetOutputPort("policy_image"),
              "augmented_image": vgp.GetOutputPort("augmented_image"),
              "ray_endpoint_px": vgp.GetOutputPort("ray_endpoint_px"),
              "ray_hit_W": vgp.GetOutputPort("ray_hit_W"),
@@ -139,6 +151,12 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
              "semantic_state": sip.GetOutputPort("semantic_state")}
     for name, port in ports.items():
         builder.ExportOutput(port, name)
+    if depth_on_demand(scenario):
+        demand = builder.AddNamedSystem("depth_demand", DepthDemand())
+        builder.Connect(hand.GetOutputPort("hand_observation"),
+                        demand.GetInputPort("hand_observation"))
+        builder.Connect(demand.GetOutputPort("depth_wanted"),
+                        station.GetInputPort("head_depth_wanted"))
     pose = builder.AddNamedSystem("head_camera_pose", ConstantValueSource(AbstractValue.Make(X_WC)))
     ports.update(head_rgb=station.GetOutputPort("head_rgb"),
                  head_depth=station.GetOutputPort("head_depth"),

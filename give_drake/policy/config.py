@@ -24,6 +24,9 @@ WRIST_IMAGE_READERS = ("flow", "openpi")
 # Backends that read GIVE's outputs (raw head RGB-D, camera pose, hand, VGP ray); served
 # over openpi's protocol they ask the client for the GIVE extras (policy/openpi/give_extras.py).
 GIVE_EXTRAS_READERS = ("grounded",)
+# Backends that read the head depth image in every frame (grounded: its localisation;
+# openpi: the raw head RGB-D it sends a server that asks for GIVE extras).
+DEPTH_EVERY_FRAME = ("grounded", "openpi")
 
 
 @dc.dataclass
@@ -32,6 +35,9 @@ class PolicyConfig:
     replan_period: float = 0.5      # s between chunks
     horizon: int = 16               # waypoints per chunk
     step: float = 0.1               # s between waypoints
+    # The head image a learned policy sees (diagram output ``policy_head_image``):
+    # the VGP-augmented head frame letterboxed to [height, width], no second render.
+    image_size_hw: list[int] = dc.field(default_factory=lambda: [224, 224])
     openpi: OpenpiConfig = dc.field(default_factory=OpenpiConfig)   # backend "openpi"
     flow: FlowBackendConfig = dc.field(default_factory=FlowBackendConfig)   # backend "flow"
 

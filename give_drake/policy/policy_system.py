@@ -158,7 +158,8 @@ class PolicySystem(LeafSystem):
             obs.head_rgb = self._head_rgb_in.Eval(context).data[:, :, :3]
         if self._head_depth_in.HasValue(context):
             depth = self._head_depth_in.Eval(context).data
-            obs.head_depth = depth[:, :, 0] if depth.ndim == 3 else depth
+            if depth.size:               # empty: no depth rendered this frame
+                obs.head_depth = depth[:, :, 0] if depth.ndim == 3 else depth
         if self._camera_pose_in.HasValue(context):
             obs.head_camera_pose = self._camera_pose_in.Eval(context).GetAsMatrix4()
         if self._hand_in.HasValue(context):

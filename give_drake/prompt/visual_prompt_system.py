@@ -83,6 +83,8 @@ class VisualPromptSystem(LeafSystem):
         depth = None
         if self._config.mode == "depth_adaptive" and self._depth.HasValue(context):
             depth = self._depth.Eval(context).data
+            if depth.size == 0:          # a frame the station rendered no depth for
+                depth = None
         ray = compute_ray(self._observation(context), self._config, depth,
                           self._intrinsics, self._X_WC)
         abstract_value.set_value(ray)

@@ -92,6 +92,9 @@ def check_semantics(s: Scenario) -> None:
         cam = getattr(s, cam_name)
         if cam.width <= 0 or cam.height <= 0 or cam.rate_hz <= 0:
             raise ScenarioError(f"field '{cam_name}': width, height and rate_hz must be positive")
+    size = s.policy.image_size_hw
+    if len(size) != 2 or not all(isinstance(n, int) and n > 0 for n in size):
+        raise ScenarioError(f"field 'policy.image_size_hw' must be [height, width] > 0, got {size}")
     try:
         s.human_actor.far_hand = s.human_actor.far_hand or s.human.far_hand
         s.human_actor.validate()

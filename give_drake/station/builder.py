@@ -11,12 +11,15 @@
   kinematically by the HumanActor, so PD tracking is exact at rest;
 * a head RgbdSensor (RGB, depth, label) on ``camera_head_left_link`` and an RGB
   sensor on ``right_D405_link``, both rendered by Drake's VTK engine at the
-  scenario's camera rate (zero-order holds on the images in use);
+  scenario's camera rate (a CameraFrameHold on each image in use: one render
+  per tick however many systems read it; the depth image only at the ticks
+  ``head_depth_wanted`` asks for it, every tick when that input is unconnected);
 * Meshcat visualisation when a Meshcat is given.
 
 Exported ports (names are the API the rest of the project builds on):
 
-inputs:  robot_desired_state (2 x 19), human_desired_state
+inputs:  robot_desired_state (2 x 19), human_desired_state,
+         head_depth_wanted (1, optional: > 0.5 renders this tick's depth)
 outputs: robot_state (2 x 19), human_state, body_poses, contact_results,
          query_object, head_rgb, head_depth, head_label, wrist_rgb
 
@@ -42,12 +45,11 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, MultibodyPlantConfig)
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.common.value import AbstractValue
-from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import (CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U,
                                     RgbdSensor)
 
 from give_drake.common.camera import HEAD_CAMERA_LINK
+from give_drake.station.camera_frame_hold import CameraFrameHold
 from give_drake.policy.config import WRIST_IMAGE_READERS
 from give_drake.common.paths import DIAGRAMS_DIR, MODELS_DIR, R1_LITE_URDF, add_give_models_package
 from give_drake.scenario.participants import scenario_participant
@@ -160,11 +162,11 @@ def participant_for(scenario: Scenario):
     return scenario_participant(scenario)
 
 
-def _sampled(builder, name: str, port, period: float, model) -> object:
-    """A zero-order hold on ``port``: the image is rendered once per period."""
-    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, AbstractValue.Make(model)))
-    builder.Connect(port, hold.get_input_port())
-    return hold.get_output_port()
+def _held(builder, name: str, port, cfg: CameraConfig, model) -> object:
+    """A CameraFrameHold on ``port``: the image is rendered once per camera tick."""
+    hold = builder.AddNamedSystem(name, CameraFrameHold(1.0 / cfg.rate_hz, model))
+    builder.Connect(port, hold.GetInputPort("image"))
+    return hold
 
 
 def camera_rendered(scenario: Scenario, name: str) -> bool:
@@ -178,14 +180,17 @@ def camera_rendered(scenario: Scenario, name: str) -> bool:
     return True
 
 
-def _add_cameras(builder, plant, scene_graph, scenario: Scenario, robot) -> dict:
-    """RgbdSensors on the head and wrist camera links, each image sampled at the
-    camera's rate.  Only the images in use are held -- RgbdSensorDiscrete would
-    also hold a 16-bit depth image, rendering depth twice per frame -- so each
-    frame costs one colour render (and one depth / label render for the head)."""
+def _add_cameras(builder, plant, scene_graph, scenario: Scenario, robot) -> tuple[dict, dict]:
+    """RgbdSensors on the head and wrist camera links, each image held by a
+    CameraFrameHold at the camera's rate.  Only the images in use are held
+    (RgbdSensorDiscrete would also hold a 16-bit depth image, rendering depth
+    twice per frame), so each frame costs one colour render, plus one depth
+    render for the head when a system asks for it (``head_depth_wanted``) and
+    a label render only with ``label_image``.  Returns (output ports, input
+    ports) to export."""
     bodies = {"head": HEAD_CAMERA_LINK, "wrist": "right_D405_link"}
     configs = {"head": scenario.head_camera, "wrist": scenario.wrist_camera}
-    ports = {}
+    outputs, inputs = {}, {}
     for name, cfg in configs.items():
         if not camera_rendered(scenario, name):
             continue
@@ -193,18 +198,20 @@ def _add_cameras(builder, plant, scene_graph, scenario: Scenario, robot) -> dict
         sensor = builder.AddNamedSystem(f"{name}_camera", make_camera(
             cfg, plant.GetBodyFrameIdOrThrow(body.index())))
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-        period = 1.0 / cfg.rate_hz
-        ports[f"{name}_rgb"] = _sampled(builder, f"{name}_rgb_hold",
-                                        sensor.color_image_output_port(), period, ImageRgba8U())
-        if name == "head":
-            ports["head_depth"] = _sampled(builder, "head_depth_hold",
-                                           sensor.depth_image_32F_output_port(), period,
-                                           ImageDepth32F())
-            if cfg.label_image:
-                ports["head_label"] = _sampled(builder, "head_label_hold",
-                                               sensor.label_image_output_port(), period,
-                                               ImageLabel16I())
-    return ports
+        outputs[f"{name}_rgb"] = _held(builder, f"{name}_rgb_hold",
+                                       sensor.color_image_output_port(), cfg,
+                                       ImageRgba8U()).GetOutputPort("image")
+        if name != "head":
+            continue
+        depth = _held(builder, "head_depth_hold", sensor.depth_image_32F_output_port(), cfg,
+                      ImageDepth32F())
+        outputs["head_depth"] = depth.GetOutputPort("image")
+        inputs["head_depth_wanted"] = depth.GetInputPort("render_wanted")
+        if cfg.label_image:
+            outputs["head_label"] = _held(builder, "head_label_hold",
+                                          sensor.label_image_output_port(), cfg,
+                                          ImageLabel16I()).GetOutputPort("image")
+    return outputs, inputs
 
 
 def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = None,
@@ -234,13 +241,15 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     q_home = home_positions(names)
     plant.SetDefaultPositions(robot, q_home)
 
-    cameras = _add_cameras(builder, plant, scene_graph, scenario, robot)
+    cameras, camera_inputs = _add_cameras(builder, plant, scene_graph, scenario, robot)
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                        MeshcatVisualizerParams(role=Role.kIllustration))
 
     builder.ExportInput(plant.get_desired_state_input_port(robot), "robot_desired_state")
+    for port_name, port in camera_inputs.items():
+        builder.ExportInput(port, port_name)
     if human is not None:
         builder.ExportInput(plant.get_desired_state_input_port(human), "human_desired_state")
         builder.ExportOutput(plant.get_state_output_port(human), "human_state")
