@@ -18,35 +18,81 @@ import numpy as np
 from give_drake.common.paths import DEFAULT_SCENARIO, REPO_ROOT
 
 
-def bench_station(duration: float = 20.0) -> dict:
-    """Wall time and real-time factor of an episode with both cameras at 10 Hz,
-    and the time per rendered frame (head RGB+depth+label, wrist RGB)."""
-    from pydrake.systems.analysis import Simulator
-
-    from give_drake.diagram.builder import MakeGiveDiagram
-    from give_drake.scenario import load_scenario
-
-    def timed_episode(cameras: bool):
-        scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
-        scenario.head_camera.enabled = scenario.wrist_camera.enabled = cameras
-        give = MakeGiveDiagram(scenario)
-        simulator = Simulator(give.diagram)
-        simulator.Initialize()
-        start = time.perf_counter()
-        simulator.AdvanceTo(duration)
-        return give, time.perf_counter() - start
-
-    give, wall = timed_episode(cameras=True)
-    _, wall_physics = timed_episode(cameras=False)
-    frame_times = _render_times(give)
-    return {
+def bench_station(duration: float = 20.0, profile: bool = True) -> dict:
+    """Wall time and real-time factor of an episode with both cameras at 10 Hz
+    and with them off, the renders each camera image did, the CPU time of the
+    renderer's own threads, the time per rendered frame (head colour / depth /
+    label, wrist colour), and (``profile``, py-spy installed) the profile
+    summary: each system's share of a whole profiled episode, cameras on and off."""
+    give, wall, counts = _timed_episode(duration, cameras=True)
+    _, wall_physics, _ = _timed_episode(duration, cameras=False)
+    out = {
         "episode_duration_s": duration,
         "wall_time_s": wall,
         "real_time_factor": duration / wall,
         "physics_only_wall_s": wall_physics,
         "physics_only_real_time_factor": duration / wall_physics,
-        **frame_times,
+        **counts,
+        **_render_times(give),
     }
+    if profile:
+        from give_drake.bench.profile import py_spy, run_all
+        try:
+            py_spy()
+        except RuntimeError as e:
+            out["profile"] = str(e)
+        else:
+            profiled = run_all()
+            out["profile"] = {name: section["group_share"] for name, section in profiled.items()}
+    return out
+
+
+def _timed_episode(duration: float, cameras: bool):
+    """(GiveDiagram, wall s of AdvanceTo, render counts and renderer-thread CPU s)."""
+    from pydrake.systems.analysis import Simulator
+
+    from give_drake.diagram.builder import MakeGiveDiagram
+    from give_drake.scenario import load_scenario
+
+    scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
+    scenario.head_camera.enabled = scenario.wrist_camera.enabled = cameras
+    give = MakeGiveDiagram(scenario)
+    simulator = Simulator(give.diagram)
+    simulator.Initialize()
+    threads_before = _thread_cpu_s()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    threads = {name: cpu - threads_before.get(name, 0.0) for name, cpu in _thread_cpu_s().items()}
+    counts = {"main_thread_cpu_s": threads.pop("main", 0.0),
+              "renderer_threads_cpu_s": sum(cpu for name, cpu in threads.items()
+                                            if name.startswith("llvmpipe"))}
+    if cameras:
+        context = simulator.get_context()
+        for hold in ("head_rgb_hold", "head_depth_hold", "wrist_rgb_hold"):
+            if give.station.HasSubsystemNamed(hold):
+                system = give.station.GetSubsystemByName(hold)
+                counts[f"{hold}_rendered"] = system.rendered_frames(context)
+                counts[f"{hold}_skipped"] = system.skipped_frames(context)
+    return give, wall, counts
+
+
+def _thread_cpu_s() -> dict:
+    """CPU seconds (user + system) of this process's threads by name ("main" for
+    the main thread; Mesa's llvmpipe-N rasterise for VTK), summed per name."""
+    import os
+
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        name = "main" if int(task.name) == os.getpid() else name
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
 
 
 def _render_times(give, repeats: int = 20) -> dict:
@@ -144,6 +190,8 @@ def bench_perception_validation() -> dict:
 # name -> "module:function"; a section's module is imported only when it runs.
 SECTIONS = {
     "station": "give_drake.bench.sections:bench_station",
+    "profile": "give_drake.bench.profile:run_all",
+    "physics": "give_drake.bench.physics:run_all",
     "ray": "give_drake.bench.sections:bench_ray",
     "perception_validation": "give_drake.bench.sections:bench_perception_validation",
     "ik_smoother": "give_drake.bench.trajectory:bench_all",

@@ -19,7 +19,7 @@ from give_drake.monitoring.config import MonitorConfig
 from give_drake.perception.config import PerceptionConfig
 from give_drake.policy.config import ExpertConfig, GroundedConfig, PolicyConfig
 from give_drake.prompt.config import PromptConfig, VgpConfig
-from give_drake.station.config import HumanActorConfig
+from give_drake.station.config import HumanActorConfig, PlantConfig
 from planning.config import ChunkSmootherConfig
 from planning.safety.config import SafetyFilterConfig
 
@@ -107,6 +107,7 @@ class Scenario:
     wrist_camera: CameraConfig = dc.field(
         default_factory=lambda: CameraConfig(width=320, height=240, fov_y_deg=58.0))
     time_step: float = 0.005
+    plant: PlantConfig = dc.field(default_factory=PlantConfig)
     duration: float = 20.0
     # End the episode this long after the handover completed (the fruit rested on
     # the palm): nothing later changes the stages, so sweeps stop paying for idle

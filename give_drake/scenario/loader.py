@@ -96,6 +96,10 @@ def check_semantics(s: Scenario) -> None:
     if len(size) != 2 or not all(isinstance(n, int) and n > 0 for n in size):
         raise ScenarioError(f"field 'policy.image_size_hw' must be [height, width] > 0, got {size}")
     try:
+        s.plant.validate()
+    except ValueError as e:
+        raise ScenarioError(f"field 'plant': {e}") from None
+    try:
         s.human_actor.far_hand = s.human_actor.far_hand or s.human.far_hand
         s.human_actor.validate()
     except ValueError as e:

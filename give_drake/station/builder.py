@@ -221,8 +221,9 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
     ``include_human=False`` leaves the human out (physics tests of the robot)."""
     builder = DiagramBuilder()
     plant_config = MultibodyPlantConfig(time_step=scenario.time_step,
-                                        discrete_contact_approximation="sap",
-                                        contact_model="hydroelastic_with_fallback")
+                                        discrete_contact_approximation=(
+                                            scenario.plant.discrete_contact_approximation),
+                                        contact_model=scenario.plant.contact_model)
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     plant.set_name("plant")
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))

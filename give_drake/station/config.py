@@ -52,6 +52,27 @@ class HumanActorConfig:
                 raise ValueError(f"HumanActorConfig.{name} must not be zero")
 
 
+CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
+CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged", "tamsi")
+
+
+@dc.dataclass
+class PlantConfig:
+    """The plant's contact settings (Drake's MultibodyPlantConfig fields of the
+    same names; the step is the scenario's ``time_step``)."""
+
+    contact_model: str = "hydroelastic_with_fallback"
+    discrete_contact_approximation: str = "sap"
+
+    def validate(self) -> None:
+        if self.contact_model not in CONTACT_MODELS:
+            raise ValueError(f"contact_model must be one of {CONTACT_MODELS}, "
+                             f"got '{self.contact_model}'")
+        if self.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
+            raise ValueError(f"discrete_contact_approximation must be one of "
+                             f"{CONTACT_APPROXIMATIONS}, got '{self.discrete_contact_approximation}'")
+
+
 SPLITS = ("seen", "unseen")
 HAND_SCALE_RANGE = (0.7, 1.3)
 
