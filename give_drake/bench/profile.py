@@ -58,6 +58,9 @@ def _section(summary: ProfileSummary, wall: float, top: int = 12) -> dict:
         "phase_share": {p: n / total for p, n in summary.phases.items()},
         "simulation_seconds_sampled": summary.seconds(summary.simulation_samples),
         "group_share": summary.shares(),
+        "physics_part_share": {p: n / max(1, summary.simulation_samples)
+                               for p, n in summary.physics_parts.items()},
+        "state_copy_share": summary.state_copies / max(1, summary.simulation_samples),
         "top_self": {name: n / max(1, summary.simulation_samples)
                      for name, n in summary.top_functions[:top]},
     }

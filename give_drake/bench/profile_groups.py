@@ -54,6 +54,16 @@ GROUP_RULES = (
     ("human actor", ("give_drake/station/human_actor.py", "give_drake/station/human_model.py")),
     ("command mux", ("give_drake/station/robot_command.py",)),
 )
+# The physics group's samples by part: the first part with a pattern in any frame.
+PHYSICS_PARTS = (
+    ("contact geometry", ("ComputeContactSurfaces", "ProximityEngine", "Hydroelastic",
+                          "SurfaceVolumeIntersector", "ComputePointPair", "CalcContactSurfaces",
+                          "CalcPointPair", "CalcDiscreteContactPairs", "FindCollisionCandidates")),
+    ("SAP iterations", ("SapSolver<double>::Solve", "SapSolver<double>::Calc",
+                        "SapSolver<double>::Perform", "SapSolver<double>::Eval")),
+    ("SAP model set-up", ("SapDriver", "SapModel", "SapSolver<double>::Set")),
+    ("geometry pose update", ("PoseUpdate",)),
+)
 FRAMEWORK = "framework"
 SIMULATION_MARKER = "advance (give_drake/diagram/episode.py"
 OUTPUTS_MARKER = "_write_outputs (give_drake/diagram/episode.py"
@@ -68,6 +78,8 @@ class ProfileSummary:
     groups: dict[str, int]
     top_functions: list[tuple[str, int]]  # "group: leaf function" -> samples (self time)
     samples_per_s: float
+    physics_parts: dict[str, int] = dc.field(default_factory=dict)
+    state_copies: int = 0                 # samples under AbstractValues::SetFrom (any group)
 
     @property
     def simulation_samples(self) -> int:
@@ -114,6 +126,13 @@ def group_of(frames: list[str]) -> tuple[str, str]:
     return FRAMEWORK, frames[-1] if frames else ""
 
 
+def physics_part(frames: list[str]) -> str:
+    for part, patterns in PHYSICS_PARTS:
+        if any(p in f for p in patterns for f in frames):
+            return part
+    return "kinematics, dynamics, other"
+
+
 def _short(frame: str) -> str:
     """``func (file:line)`` -> ``func (file)``: lines of one function add up."""
     name, _, where = frame.partition(" (")
@@ -125,6 +144,8 @@ def summarize(stacks, samples_per_s: float, top: int = 25) -> ProfileSummary:
     phases = collections.Counter()
     groups = collections.Counter()
     frames_count = collections.Counter()
+    parts = collections.Counter()
+    copies = 0
     for frames, count in stacks:
         if not any(MAIN_THREAD_MARKER in f for f in frames):
             continue
@@ -135,8 +156,12 @@ def summarize(stacks, samples_per_s: float, top: int = 25) -> ProfileSummary:
         group, _ = group_of(frames)
         groups[group] += count
         frames_count[f"{group}: {_short(frames[-1])}"] += count
+        if group == "physics":
+            parts[physics_part(frames)] += count
+        if any("AbstractValues::SetFrom" in f for f in frames):
+            copies += count
     return ProfileSummary(dict(phases), dict(groups), frames_count.most_common(top),
-                          samples_per_s)
+                          samples_per_s, dict(parts), copies)
 
 
 def summarize_file(path: Path, samples_per_s: float, top: int = 25) -> ProfileSummary:

@@ -41,6 +41,8 @@ def test_phases_groups_and_shares():
     assert list(shares)[0] in ("rendering", "physics")
     assert summary.seconds(summary.simulation_samples) == 1.7
     assert ("perception: sgemm (libtorch_cpu.so)", 4) in summary.top_functions
+    assert summary.physics_parts == {"kinematics, dynamics, other": 5}
+    assert summary.state_copies == 1
 
 
 def test_everything_under_a_render_call_is_rendering():
