@@ -74,6 +74,10 @@ def _timed_episode(duration: float, cameras: bool):
                 system = give.station.GetSubsystemByName(hold)
                 counts[f"{hold}_rendered"] = system.rendered_frames(context)
                 counts[f"{hold}_skipped"] = system.skipped_frames(context)
+                times = system.render_times_s
+                if len(times) > 1:                   # the first one compiles shaders
+                    counts[f"{hold}_in_loop_median_ms"] = 1e3 * float(np.median(times[1:]))
+                    counts[f"{hold}_first_ms"] = 1e3 * times[0]
     return give, wall, counts
 
 

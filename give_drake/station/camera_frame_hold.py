@@ -12,12 +12,15 @@ below 0.5 at the tick, nothing is rendered and the output is an empty image
 (width 0), which every reader takes as "no image this frame" (the perception's
 3D lift and the depth-adaptive ray fall back to 2D).
 
-``rendered_frames(context)`` counts the renders (tests, benchmarks).
+``rendered_frames(context)`` counts the renders (tests, benchmarks);
+``render_times_s`` is the wall time of each render this system did, in any
+context (a diagnostic for the benchmarks, not part of the state).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import time
 
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -58,6 +61,7 @@ class CameraFrameHold(LeafSystem):
         if not period > 0:
             raise ValueError(f"CameraFrameHold: period must be > 0, got {period}")
         self._empty = model_image
+        self.render_times_s: list[float] = []
         self._image = self.DeclareAbstractInputPort("image", AbstractValue.Make(model_image))
         self._wanted = self.DeclareVectorInputPort("render_wanted", BasicVector(1))
         self._state = self.DeclareAbstractState(AbstractValue.Make(_HeldFrame(model_image)))
@@ -71,8 +75,10 @@ class CameraFrameHold(LeafSystem):
         if self._wanted.HasValue(context) and self._wanted.Eval(context)[0] < 0.5:
             frame = _HeldFrame(self._empty, held.rendered_frames, held.skipped_frames + 1)
         else:
-            frame = _HeldFrame(copied_image(self._image.Eval(context)),
-                               held.rendered_frames + 1, held.skipped_frames)
+            start = time.perf_counter()
+            image = copied_image(self._image.Eval(context))
+            self.render_times_s.append(time.perf_counter() - start)
+            frame = _HeldFrame(image, held.rendered_frames + 1, held.skipped_frames)
         state.get_mutable_abstract_state(self._state).set_value(frame)
 
     def _output(self, context, output) -> None:

@@ -66,6 +66,7 @@ def test_one_render_per_tick_however_many_readers():
     ticks = 10                                   # t = 0.0, 0.1, ..., 0.9
     assert source.calls == ticks
     assert hold.rendered_frames(simulator.get_context()) == ticks
+    assert len(hold.render_times_s) == ticks and min(hold.render_times_s) >= 0
     # Every reader sees the frame of the last tick (the image is copied out of
     # the producer's cache, so the next render does not change a held frame);
     # the publish at initialisation comes before the first tick (empty image).
