@@ -163,6 +163,7 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False,
     from pydrake.systems.analysis import Simulator
 
     from give_drake.diagram.builder import MakeGiveDiagram
+    from give_drake.station.builder import MESHCAT_PUBLISH_PERIOD_S
 
     unreachable = check_reach(scenario)
     recording = out_dir is not None
@@ -175,7 +176,7 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False,
     simulator.set_target_realtime_rate(1.0 if live_meshcat else 0.0)
     if meshcat is not None:
         meshcat.SetCameraPose(list(REPLAY_CAMERA_POSITION), list(REPLAY_CAMERA_TARGET))
-        meshcat.StartRecording(frames_per_second=30.0)
+        meshcat.StartRecording(frames_per_second=1.0 / MESHCAT_PUBLISH_PERIOD_S)
     simulator.Initialize()
     wall_start = time.perf_counter()
     with interrupt_flag(catch_interrupt) as interrupted:

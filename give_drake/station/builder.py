@@ -57,6 +57,10 @@ from give_drake.scenario import FRUIT_REST_HEIGHT, CameraConfig, Scenario, Scena
 from planning.robot_model import GRIPPER_OPEN, HOME_ARM, NOMINAL_TORSO
 
 RENDERER = "give_vtk"
+# Meshcat's publish period: the replay records 30 frames/s (episode.py), so
+# Drake's default 64 Hz sent every pose twice per recorded frame (each pose a
+# write to Meshcat's server thread: 3-4% of a cameras-off episode).
+MESHCAT_PUBLISH_PERIOD_S = 1.0 / 30.0
 ROBOT = "r1_lite"
 
 
@@ -246,7 +250,9 @@ def MakeGiveStation(scenario: Scenario, meshcat=None, gains: PdGains | None = No
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration))
+                                       MeshcatVisualizerParams(
+                                           role=Role.kIllustration,
+                                           publish_period=MESHCAT_PUBLISH_PERIOD_S))
 
     builder.ExportInput(plant.get_desired_state_input_port(robot), "robot_desired_state")
     for port_name, port in camera_inputs.items():

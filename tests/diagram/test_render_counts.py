@@ -24,10 +24,11 @@ def episode():
     return give, simulator.get_context()
 
 
-def test_the_wrist_camera_is_never_rendered_for_the_expert(episode):
+def test_no_wrist_camera_for_the_expert_and_no_label_image(episode):
     give, _ = episode
     assert not give.station.HasSubsystemNamed("wrist_camera")
     assert not give.station.HasSubsystemNamed("wrist_rgb_hold")
+    assert not give.station.HasSubsystemNamed("head_label_hold")
 
 
 def test_only_the_holds_read_the_camera(episode):
