@@ -25,14 +25,18 @@ def bench_station(duration: float = 20.0, profile: bool = True) -> dict:
     label, wrist colour), and (``profile``, py-spy installed) the profile
     summary: each system's share of a whole profiled episode, cameras on and off."""
     give, wall, counts = _timed_episode(duration, cameras=True)
+    _, wall_both, counts_both = _timed_episode(duration, cameras=True, wrist=True)
     _, wall_physics, _ = _timed_episode(duration, cameras=False)
     out = {
         "episode_duration_s": duration,
         "wall_time_s": wall,
         "real_time_factor": duration / wall,
+        "both_cameras_wall_s": wall_both,
+        "both_cameras_real_time_factor": duration / wall_both,
         "physics_only_wall_s": wall_physics,
         "physics_only_real_time_factor": duration / wall_physics,
         **counts,
+        "both_cameras": counts_both,
         **_render_times(give),
     }
     if profile:
@@ -47,8 +51,9 @@ def bench_station(duration: float = 20.0, profile: bool = True) -> dict:
     return out
 
 
-def _timed_episode(duration: float, cameras: bool):
-    """(GiveDiagram, wall s of AdvanceTo, render counts and renderer-thread CPU s)."""
+def _timed_episode(duration: float, cameras: bool, wrist: bool = False):
+    """(GiveDiagram, wall s of AdvanceTo, render counts and renderer-thread CPU s);
+    ``wrist``: render the wrist camera too (the expert does not read it)."""
     from pydrake.systems.analysis import Simulator
 
     from give_drake.diagram.builder import MakeGiveDiagram
@@ -56,6 +61,7 @@ def _timed_episode(duration: float, cameras: bool):
 
     scenario = load_scenario(DEFAULT_SCENARIO, {"duration": duration})
     scenario.head_camera.enabled = scenario.wrist_camera.enabled = cameras
+    scenario.wrist_camera.only_when_consumed = not wrist
     give = MakeGiveDiagram(scenario)
     simulator = Simulator(give.diagram)
     simulator.Initialize()
@@ -109,6 +115,8 @@ def _render_times(give, repeats: int = 20) -> dict:
     out = {}
     for camera_name, kinds in (("head_camera", ("color", "depth", "label")),
                                ("wrist_camera", ("color",))):
+        if not give.station.HasSubsystemNamed(camera_name):
+            continue                  # not rendered in this episode (nobody reads it)
         sensor = give.station.GetSubsystemByName(camera_name)
         sensor_context = sensor.GetMyContextFromRoot(context)
         for kind in kinds:

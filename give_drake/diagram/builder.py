@@ -112,8 +112,8 @@ def head_camera_pose_and_info(scenario, plant):
 
 
 def depth_on_demand(scenario: Scenario) -> bool:
-    """Whether the head depth is rendered only after frames with a hand
-    (DepthDemand); the grounded policy localises the fruits in every frame's depth."""
+    """Whether the head depth is rendered only after pointing frames (DepthDemand);
+    the grounded policy localises the fruits in every frame's depth."""
     return scenario.head_camera.depth_on_demand and scenario.policy.backend not in DEPTH_EVERY_FRAME
 
 
@@ -152,7 +152,8 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
     for name, port in ports.items():
         builder.ExportOutput(port, name)
     if depth_on_demand(scenario):
-        demand = builder.AddNamedSystem("depth_demand", DepthDemand())
+        ray_gestures = ("pointing",) if scenario.vgp.mode == "depth_adaptive" else ()
+        demand = builder.AddNamedSystem("depth_demand", DepthDemand(ray_gestures))
         builder.Connect(hand.GetOutputPort("hand_observation"),
                         demand.GetInputPort("hand_observation"))
         builder.Connect(demand.GetOutputPort("depth_wanted"),

@@ -4,19 +4,22 @@
                          │ DepthDemand │
                          └─────────────┘
 
-Depth is read only for a present hand: the depth-adaptive ray lifts the
-pointing finger and the perception lifts the 21 keypoints to 3D; with no hand
-both skip it.  At camera tick t_k the perception still holds frame k-1's
-observation (it reads frame k one plant step later), so depth for frame k is
-rendered when frame k-1 showed a hand:
+In an episode whose policy reads no depth, the one consumer of the head depth
+is the depth-adaptive ray, and it draws a ray only for a pointing hand (the
+fixed-K ray it starts from needs the pointing gesture); the perception's 3D
+keypoint lift is read only by the grounded policy, which gets depth in every
+frame instead.  At camera tick t_k the perception still holds frame k-1's
+observation (it reads frame k one plant step later), so
 
-    depth_wanted(t_k) = 1  if hand_present(observation_{k-1})  else 0.
+    depth_wanted(t_k) = 1  if observation_{k-1} is a present hand whose gesture
+                           is in ``gestures`` (default: pointing), else 0.
 
-A hand that appears in frame k therefore gets one frame with the 2D
-observation and the fixed-K ray (the depth-adaptive ray's own fallback).
-Policies that read depth every frame (the grounded policy's localisation)
+The first pointing frame after another gesture therefore gets the fixed-K ray
+(the depth-adaptive ray's own fallback) and a 2D-only observation; from the
+next frame on the ray is depth-adaptive.  With ``gestures`` empty no depth is
+ever rendered (VGP modes without depth).  Policies that read depth every frame
 and dataset collection leave the station's ``head_depth_wanted`` unconnected
-instead (depth every tick).
+(depth at every tick).
 """
 
 from __future__ import annotations
@@ -30,12 +33,16 @@ from give_drake.common.hand_types import HandObservation
 class DepthDemand(LeafSystem):
     """hand_observation -> depth_wanted (see the module docstring)."""
 
-    def __init__(self):
+    def __init__(self, gestures=("pointing",)):
         LeafSystem.__init__(self)
+        self._gestures = tuple(gestures)
         self._hand = self.DeclareAbstractInputPort(
             "hand_observation", AbstractValue.Make(HandObservation.empty()))
         self.DeclareVectorOutputPort("depth_wanted", BasicVector(1), self._calc)
 
     def _calc(self, context, output) -> None:
-        present = self._hand.HasValue(context) and self._hand.Eval(context).hand_present
-        output.SetAtIndex(0, 1.0 if present else 0.0)
+        wanted = False
+        if self._hand.HasValue(context):
+            observation = self._hand.Eval(context)
+            wanted = observation.hand_present and observation.gesture in self._gestures
+        output.SetAtIndex(0, 1.0 if wanted else 0.0)

@@ -69,9 +69,9 @@ class CameraConfig:
     # every image (dataset collection) set this false.
     only_when_consumed: bool = True
     label_image: bool = False            # render the label image too (tests, datasets)
-    # Head camera: render depth only at the frames that read it (after a frame
-    # with a hand: the depth-adaptive ray, the 3D keypoint lift); false renders
-    # it every frame (dataset collection; the grounded policy always gets it).
+    # Head camera: render depth only at the frames that read it (after a
+    # pointing frame, for the depth-adaptive ray); false renders it every frame
+    # (dataset collection; the grounded policy always gets it).
     depth_on_demand: bool = True
 
 

@@ -1,5 +1,5 @@
 """Render counts of a default episode: the head colour image once per camera tick,
-its depth only after frames with a hand, no wrist camera for the expert."""
+its depth only after pointing frames, no wrist camera for the expert."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from give_drake.diagram.builder import MakeGiveDiagram
 from give_drake.scenario import load_scenario
 from give_drake.station.camera_frame_hold import CameraFrameHold
 
-DURATION = 2.05          # the hand is raised at ~1-1.5 s: frames with and without it
+DURATION = 2.55          # the hand points from ~1.7-2 s: frames with and without pointing
 
 
 @pytest.fixture(scope="module")
@@ -40,17 +40,18 @@ def test_only_the_holds_read_the_camera(episode):
             assert isinstance(reader, CameraFrameHold), reader.get_name()
 
 
-def test_colour_once_per_tick_and_depth_only_after_a_frame_with_a_hand(episode):
+def test_colour_once_per_tick_and_depth_only_after_a_pointing_frame(episode):
     give, context = episode
     ticks = int(np.floor(DURATION * give.scenario.head_camera.rate_hz)) + 1
     rgb = give.station.GetSubsystemByName("head_rgb_hold")
     depth = give.station.GetSubsystemByName("head_depth_hold")
     assert rgb.rendered_frames(context) == ticks
     assert depth.rendered_frames(context) + depth.skipped_frames(context) == ticks
-    seen = [p["hand_present"] for p in give.give_log.perception]
-    assert len(seen) >= ticks - 1
-    # Tick k renders depth iff perception's frame k-1 had a hand (tick 0: no frame yet).
-    assert depth.rendered_frames(context) == sum(seen[:ticks - 1])
+    pointing = [p["hand_present"] and p["gesture"] == "pointing"
+                for p in give.give_log.perception]
+    assert len(pointing) >= ticks - 1
+    # Tick k renders depth iff perception's frame k-1 pointed (tick 0: no frame yet).
+    assert depth.rendered_frames(context) == sum(pointing[:ticks - 1])
     assert 0 < depth.rendered_frames(context) < ticks
 
 
