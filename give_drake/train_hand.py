@@ -9,6 +9,11 @@ and the loops are ``give_drake.training.hand_data`` and
 (``runs/train_hand-<time>/`` by default; replacing the shipped weights takes an
 explicit ``--out models/hand_net.pt``); at the end they are scored on frames of
 the held-out grid's smallest and largest hands (``give_drake.bench.hand``).
+
+A far-hand fine-tune of the keypoint net alone (the detector keeps its weights):
+
+    python -m give_drake.train_hand --resume models/hand_net.pt --lr-scale 0.2 \
+        --parts keypoints --far-hand-fraction 0.85 --actor-pose-fraction 0.75
 """
 
 from __future__ import annotations
@@ -48,6 +53,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="continue training from this weights file")
     parser.add_argument("--lr-scale", type=float, default=1.0,
                         help="learning-rate multiplier (e.g. 0.2 for a resumed stage)")
+    parser.add_argument("--far-hand-fraction", type=float, default=defaults.far_hand_fraction,
+                        help="share of the scripted actors that hold the hand far (appendix C)")
+    parser.add_argument("--actor-pose-fraction", type=float,
+                        default=defaults.actor_pose_fraction,
+                        help="share of the poses from the scripted actor's timeline (the rest random)")
+    parser.add_argument("--parts", choices=("both", "keypoints", "detector"), default="both",
+                        help="networks to train; with --resume the other keeps its weights")
     parser.add_argument("--eval-frames", type=int, default=48,
                         help="held-out grid frames rendered for the final report (0: none)")
     args = parser.parse_args(argv)
@@ -66,6 +78,12 @@ def check_args(args) -> None:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if not args.minutes > 0 or not args.lr_scale > 0:
         raise ValueError("--minutes and --lr-scale must be > 0")
+    for name in ("far_hand_fraction", "actor_pose_fraction"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise ValueError(f"--{name.replace('_', '-')} must be in [0, 1], "
+                             f"got {getattr(args, name)}")
+    if args.parts != "both" and args.resume is None:
+        raise ValueError(f"--parts {args.parts} needs --resume (the other network's weights)")
     if args.resume is not None:
         load_networks(args.resume)
 
@@ -77,15 +95,20 @@ def main(argv=None) -> int:
     except (WeightsFileError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    config = HandDataConfig(num_frames=args.frames, workers=args.workers, seed=args.seed)
+    config = HandDataConfig(num_frames=args.frames, workers=args.workers, seed=args.seed,
+                            far_hand_fraction=args.far_hand_fraction,
+                            actor_pose_fraction=args.actor_pose_fraction)
     directory = build_dataset(config)
+    parts = ("keypoints", "detector") if args.parts == "both" else (args.parts,)
     detector, keypoint_net = train_both(directory, args.minutes, seed=args.seed,
-                                        resume=args.resume, lr_scale=args.lr_scale)
+                                        resume=args.resume, lr_scale=args.lr_scale, parts=parts)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"crop_scale": CROP_SCALE, "crop_size": CROP_SIZE, "heatmap_size": HEATMAP_SIZE,
             "detect_size": [DETECT_W, DETECT_H], "frames": int(config.num_frames),
             "minutes": float(args.minutes), "data": directory.name,
-            "resumed_from": str(args.resume or "")}
+            "resumed_from": str(args.resume or ""), "trained": list(parts),
+            "far_hand_fraction": config.far_hand_fraction,
+            "actor_pose_fraction": config.actor_pose_fraction}
     save_weights(args.out, detector, keypoint_net, meta)
     print(f"weights written to {args.out} ({args.out.stat().st_size / 1e6:.2f} MB) with their "
           f"entry in {args.out.parent / MANIFEST_NAME}")

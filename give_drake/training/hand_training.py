@@ -279,19 +279,26 @@ def _train_part(args) -> dict:
 
 
 def train_both(directory: Path, minutes: float, seed: int = 0, resume: Path | None = None,
-               lr_scale: float = 1.0) -> tuple:
+               lr_scale: float = 1.0, parts: tuple = ("keypoints", "detector")) -> tuple:
     """Train the detector and the keypoint net side by side in two processes;
-    ``resume`` continues from a weights file (a second stage at ``lr_scale``)."""
+    ``resume`` continues from a weights file (a second stage at ``lr_scale``).
+    Only the networks named in ``parts`` are trained; the others keep the
+    ``resume`` weights (so a part left out needs ``resume``)."""
     import multiprocessing as mp
 
+    if set(parts) != {"keypoints", "detector"} and not resume:
+        raise ValueError(f"train_both: training only {parts} needs resume weights")
     resume = str(resume) if resume else ""
-    jobs = [(part, str(directory), minutes, seed, resume, lr_scale)
-            for part in ("keypoints", "detector")]
-    with mp.get_context("spawn").Pool(2) as pool:
-        kp_state, det_state = pool.map(_train_part, jobs)
+    jobs = [(part, str(directory), minutes, seed, resume, lr_scale) for part in parts]
+    with mp.get_context("spawn").Pool(len(jobs)) as pool:
+        states = dict(zip(parts, pool.map(_train_part, jobs)))
     detector, keypoint_net = HandDetector(), KeypointNet()
-    detector.load_state_dict(det_state)
-    keypoint_net.load_state_dict(kp_state)
+    if len(states) < 2:
+        detector, keypoint_net, _ = load_networks(resume)
+    if "detector" in states:
+        detector.load_state_dict(states["detector"])
+    if "keypoints" in states:
+        keypoint_net.load_state_dict(states["keypoints"])
     print(f"detector {count_parameters(detector)} parameters, keypoint net "
           f"{count_parameters(keypoint_net)} parameters")
     return detector.eval(), keypoint_net.eval()

@@ -9,7 +9,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from give_drake.perception.gesture_classifier import (GestureThresholds, classify_gesture,
                                            finger_features, palm_facing)
 from give_drake.training.hand_data import project
-from give_drake.station.human_model import (JOINT_ORDER, KEYPOINT_FRAMES, Participant, add_human,
+from give_drake.station.human_model import (HAND_SCALE_RANGE, JOINT_ORDER, KEYPOINT_FRAMES, Participant, add_human,
                                     gesture_joint_positions, human_joint_names, load_participants,
                                     set_human_positions)
 from give_drake.common.paths import DIAGRAMS_DIR
@@ -135,3 +135,23 @@ def test_confidence_scales_with_keypoint_confidence_and_thresholds_matter(hands)
     assert half == pytest.approx(full / 2)
     strict = GestureThresholds(reach_lo=0.95, reach_hi=1.0)
     assert classify_gesture(uv, thresholds=strict).gesture == "other"
+
+
+@pytest.mark.parametrize("gesture, views", [("pointing", PALM_VIEWS + BACK_VIEWS),
+                                            ("open_palm", PALM_VIEWS)])
+def test_gesture_does_not_depend_on_hand_size_or_distance(gesture, views):
+    """The smallest and largest accepted hand, near (0.5 m) and far (1.6 m: a
+    palm of ~20 px, as the far hand in the head camera): every finger's
+    extension score and the gesture's score stay within 0.05 (perspective
+    moves the curled fingers' straightness by up to ~0.12, inside the ramps)."""
+    hands = {scale: hand_keypoints(gesture, Participant(hand_scale=scale))
+             for scale in HAND_SCALE_RANGE}
+    for rpy in views:
+        reference = None
+        for scale, points in hands.items():
+            for distance in (0.5, 1.6):
+                result = classify_gesture(view(points, rpy, distance)[0])
+                assert result.gesture == gesture, (scale, distance, rpy)
+                scores = np.array([*result.extension.values(), result.scores[gesture]])
+                reference = scores if reference is None else reference
+                assert np.abs(scores - reference).max() < 0.05, (scale, distance, rpy, scores)

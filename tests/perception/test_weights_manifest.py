@@ -131,3 +131,18 @@ def test_train_hand_writes_a_new_run_folder_by_default_and_help_names_the_progra
     shown = capsys.readouterr().out
     assert shown.startswith("usage: python -m give_drake.train_hand")
     assert "runs/train_hand-<time>/hand_net.pt" in shown and "(default: 8000)" in shown
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["--far-hand-fraction", "1.5"], "--far-hand-fraction"),
+    (["--actor-pose-fraction", "-0.1"], "--actor-pose-fraction"),
+    (["--parts", "keypoints"], "--resume"),
+])
+def test_train_hand_refuses_bad_pose_mix_and_parts_before_rendering(argv, named, tmp_path,
+                                                                    capsys):
+    from give_drake import train_hand
+
+    assert train_hand.main([*argv, "--frames", "1", "--out", str(tmp_path / "w.pt")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err
+    assert not (tmp_path / "w.pt").exists()
