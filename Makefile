@@ -29,8 +29,10 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m give_drake.simulate --out $(DEMO_OUT)
 
+# Two workers: the suite is CPU-bound and single-threaded per test (conftest keeps
+# each worker's torch / BLAS to one thread); about 13 min instead of 17 on 2 cores.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2
 
 bench: $(STAMP)
 	$(PY) -m give_drake.bench

@@ -1,5 +1,12 @@
+import os
 import sys
 from pathlib import Path
+
+# Under pytest-xdist (make test runs 2 workers on 2 cores) each worker keeps to
+# one thread, so torch and BLAS do not oversubscribe the cores.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 # The repository (for give_drake / planning) and tests/ (for the shared helpers).
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
