@@ -109,7 +109,7 @@ def bench_filter_step(steps: int = 2000, repeats: int = 1) -> dict:
     return result
 
 
-def bench_sphere_scaling(counts=(8, 32, 128), steps: int = 600) -> dict:
+def bench_sphere_scaling(counts=(16, 32, 128), steps: int = 600) -> dict:
     arm = ArmModel()
     out = {}
     for n in counts:

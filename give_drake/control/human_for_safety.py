@@ -3,8 +3,12 @@
 ``TrueHumanForSafety`` (used when perception is off, as the issue allows) reads
 the plant's body poses and the actor's palm and gives the safety filter
 
-* ``human_points``: the 21 hand keypoints (sphere radius ``finger_radius`` x
-  hand scale, the palm centre with ``palm_radius``) and spheres covering the
+* ``human_points``: spheres that cover the human's collision geometry (what the
+  independent safety checker measures against): the 21 hand keypoints and
+  points along each phalanx between consecutive keypoints (``capsule_points``
+  with radius ``FINGER_RADIUS`` x hand scale, above every phalanx capsule's
+  radius), the palm box covered exactly by 2 x 2 x 1 spheres (each at a cell
+  centre with the cell's half-diagonal as radius), and spheres covering the
   forearm capsule (wrist to elbow along the forearm body's -x axis);
 * ``palm``: centre, outward normal, open flag (``planning.safety.PalmState``);
 * ``delivering``: 1.0 while the palm is open and the gripper is closed on
@@ -19,28 +23,49 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from give_drake.station.human_model import KEYPOINT_FRAMES, SLEEVE_END, SLEEVE_RADIUS
+from give_drake.common.hand_types import KEYPOINT_NAMES
+from give_drake.station.human_model import (KEYPOINT_FRAMES, PALM_LENGTH, PALM_THICKNESS, PALM_WIDTH,
+                                            SLEEVE_END, SLEEVE_RADIUS)
 from planning.safety.inputs import HumanPoints, PalmState, capsule_points
 
-FINGER_RADIUS = 0.012          # m at hand scale 1
-PALM_RADIUS = 0.045
+FINGER_RADIUS = 0.012          # m at hand scale 1 (phalanx capsules: 0.0062-0.0115)
+PALM_SPLITS = (2, 2, 1)        # cells of the palm box, one covering sphere each
+# The phalanges: consecutive keypoints of each digit (MCP/CMC to tip).
+DIGIT_BONES = tuple((KEYPOINT_NAMES.index(f"{d}_{a}"), KEYPOINT_NAMES.index(f"{d}_{b}"))
+                    for d, joints in (("thumb", ("cmc", "mcp", "ip", "tip")),) + tuple(
+                        (f, ("mcp", "pip", "dip", "tip")) for f in ("index", "middle", "ring", "pinky"))
+                    for a, b in zip(joints[:-1], joints[1:]))
 HOLDING_WIDTH = 0.09           # m: narrower than this means the gripper holds an object
+
+
+def palm_cover(hand_scale: float) -> tuple[np.ndarray, float]:
+    """Centres (palm frame) and radius of the spheres covering the palm box
+    (size (L, W, T) x scale, centred at (L/2, 0, 0)) exactly: one per cell of
+    ``PALM_SPLITS``, radius the cell's half-diagonal."""
+    size = np.array([PALM_LENGTH, PALM_WIDTH, PALM_THICKNESS]) * hand_scale
+    splits = np.array(PALM_SPLITS)
+    cell = size / splits
+    grid = np.stack(np.meshgrid(*(np.arange(n) for n in splits), indexing="ij"), -1).reshape(-1, 3)
+    centres = (grid + 0.5) * cell - size / 2 + np.array([size[0] / 2, 0.0, 0.0])
+    return centres, 0.5 * float(np.linalg.norm(cell))
 
 
 class TrueHumanForSafety(LeafSystem):
     def __init__(self, plant, human_instance, hand_scale: float = 1.0):
         super().__init__()
         self._frames = []
-        for name in KEYPOINT_FRAMES + ("palm_center",):
+        for name in KEYPOINT_FRAMES:
             frame = plant.GetFrameByName(name, human_instance)
             self._frames.append((int(frame.body().index()),
                                  frame.GetFixedPoseInBodyFrame().translation()))
         forearm = plant.GetBodyByName("forearm", human_instance)
         self._forearm = int(forearm.index())
+        self._palm_body = int(plant.GetBodyByName("palm", human_instance).index())
+        self._palm_P, palm_radius = palm_cover(hand_scale)
         self._elbow_F = np.array([SLEEVE_END * hand_scale, 0.0, 0.0])
         self._forearm_radius = SLEEVE_RADIUS * hand_scale
-        radii = np.full(len(KEYPOINT_FRAMES), FINGER_RADIUS * hand_scale)
-        self._hand_radii = np.append(radii, PALM_RADIUS * hand_scale)
+        self._finger_radius = FINGER_RADIUS * hand_scale
+        self._palm_radii = np.full(len(self._palm_P), palm_radius)
         self._poses = self.DeclareAbstractInputPort("body_poses",
                                                     AbstractValue.Make([RigidTransform()]))
         self._palm_in = self.DeclareAbstractInputPort("palm", AbstractValue.Make(PalmState()))
@@ -53,12 +78,17 @@ class TrueHumanForSafety(LeafSystem):
 
     def _calc_points(self, context, output) -> None:
         poses = self._poses.Eval(context)
-        hand = np.array([poses[body] @ p for body, p in self._frames])
+        keypoints = np.array([poses[body] @ p for body, p in self._frames])
+        parts = [(keypoints, np.full(len(keypoints), self._finger_radius))]
+        for a, b in DIGIT_BONES:
+            points, radii = capsule_points(keypoints[a], keypoints[b], self._finger_radius)
+            parts.append((points[1:-1], radii[1:-1]))       # the ends are keypoints already
+        X_WP = poses[self._palm_body]
+        parts.append(((X_WP.rotation().matrix() @ self._palm_P.T).T + X_WP.translation(), self._palm_radii))
         X_WF = poses[self._forearm]
-        arm_points, arm_radii = capsule_points(X_WF.translation(), X_WF @ self._elbow_F,
-                                               self._forearm_radius)
-        output.set_value(HumanPoints(points=np.vstack([hand, arm_points]),
-                                     radii=np.concatenate([self._hand_radii, arm_radii]),
+        parts.append(capsule_points(X_WF.translation(), X_WF @ self._elbow_F, self._forearm_radius))
+        output.set_value(HumanPoints(points=np.vstack([p for p, _ in parts]),
+                                     radii=np.concatenate([r for _, r in parts]),
                                      valid=True, time=context.get_time()))
 
     def _calc_palm(self, context, output) -> None:

@@ -25,7 +25,13 @@ v_R = J_v(p_R) v is the velocity of the robot's witness point with the human
 frozen; a violation is d' < -``approach_speed``.  A person can walk into a robot
 at rest or one backing away (ISO/TS 15066's speed-and-separation monitoring asks
 only that the robot not drive into them); those contacts are counted apart
-(``human_contact_not_approaching``).  Accelerations above the threshold while the
+(``human_contact_not_approaching``).  Contacts are judged on the right arm
+(the bodies the safety filter moves); a hand that touches a part of the robot
+no joint command moves (chest, head, base, the other arm) is counted apart
+(``human_contact_fixed_body``, its minimum ``min_human_fixed_body_distance``).
+Every arm contact is also split by whether the arm was still moving (some
+joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
+or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
 human touches the arm (this step or the last) are a push, counted apart too.
 Self clearance is split: ``self`` (the right arm against the torso, head, base
 and left arm: the gripper-vs-chest/head part is what the filter models) and
@@ -59,6 +65,7 @@ class SafetyThresholds:
     acceleration: float = 8.0        # rad/s^2: twice the configured 4.0, PD tracking included
     approach_speed: float = 0.01     # m/s the robot may close a contact by (estimation noise)
     near_human: float = 0.05         # m: a step "near" the human (the filter's d_min)
+    stopped_speed: float = 0.05      # rad/s: the arm is at rest when every joint is slower
 
 
 def _geometries_by_role(plant, inspector, bodies) -> list:
@@ -132,6 +139,10 @@ class _Counts:
         "human_contact_approaching": 0, "table": 0, "self": 0, "self_own_arm": 0,
         "joint_position": 0, "joint_velocity": 0, "joint_acceleration": 0})
     human_contact_not_approaching: int = 0
+    human_contact_fixed_body: int = 0
+    human_contact_arm_moving: int = 0
+    human_contact_arm_stopped: int = 0
+    min_human_fixed_body_distance: float = np.inf
     pushed_acceleration_steps: int = 0
     near_human_steps: int = 0
     filter_active_steps: dict = dc.field(default_factory=dict)
@@ -178,25 +189,31 @@ class SafetyChecker:
         plant = self._plant
         self._robot_ids = set(_geometries_by_role(plant, inspector, [
             plant.get_body(i) for i in plant.GetBodyIndices(self._robot)]))
+        self._arm_ids = set(_geometries_by_role(plant, inspector, _right_arm_bodies(plant, self._robot)))
         self._ids = {name: set(_geometries_by_role(plant, inspector, [
             plant.get_body(i) for i in plant.GetBodyIndices(inst)])) for name, inst in self._sets.items()}
         self._inspector = inspector
 
     def clearances(self, query, plant_context) -> tuple[dict, float]:
-        """Smallest signed distance from the robot to the human and to the table,
-        and the most negative robot share of the distance rate over the human
-        contacts (module docstring; 0 when there is none)."""
+        """Smallest signed distance from the right arm to the human, from the
+        rest of the robot to the human ("human_fixed_body"), from the robot to the
+        table, and the most negative arm share of the distance rate over the
+        arm's human contacts (module docstring; 0 when there is none)."""
         if self._inspector is None:
             self._classify(query.inspector())
-        best = {"human": QUERY_DISTANCE, "table": QUERY_DISTANCE}
+        best = {"human": QUERY_DISTANCE, "human_fixed_body": QUERY_DISTANCE, "table": QUERY_DISTANCE}
         closing = 0.0
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(QUERY_DISTANCE):
             robot_is_a = pair.id_A in self._robot_ids
             if not robot_is_a and pair.id_B not in self._robot_ids:
                 continue
             other = pair.id_B if robot_is_a else pair.id_A
+            robot = pair.id_A if robot_is_a else pair.id_B
             for name, ids in self._ids.items():
                 if other in ids:
+                    if name == "human" and robot not in self._arm_ids:
+                        best["human_fixed_body"] = min(best["human_fixed_body"], pair.distance)
+                        continue
                     best[name] = min(best[name], pair.distance)
                     if name == "human" and pair.distance < self.thresholds.human_clearance:
                         closing = min(closing, self._robot_rate(query, pair, robot_is_a,
@@ -228,8 +245,10 @@ class SafetyChecker:
         q, v = q_all[self._q_index], v_all[self._v_index]
         c.steps += 1
         distance, closing = self.clearances(query, plant_context)
-        touching = distance["human"] < th.human_clearance
-        self._check_human(distance["human"], closing)
+        touching = min(distance["human"], distance["human_fixed_body"]) < th.human_clearance
+        self._check_human(distance["human"], closing, arm_moving=bool(np.max(np.abs(v)) > th.stopped_speed))
+        c.min_human_fixed_body_distance = min(c.min_human_fixed_body_distance, distance["human_fixed_body"])
+        c.human_contact_fixed_body += distance["human_fixed_body"] < th.human_clearance
         c.min_table_distance = min(c.min_table_distance, distance["table"])
         c.violations["table"] += distance["table"] < th.table_clearance
         for key, (d, pair) in self._self.min_distances(
@@ -245,11 +264,15 @@ class SafetyChecker:
                 c.filter_active_steps[name] = c.filter_active_steps.get(name, 0) + 1
             c.safe_stops += bool(diagnostics.safe_stop_reason)
 
-    def _check_human(self, distance: float, closing: float) -> None:
+    def _check_human(self, distance: float, closing: float, arm_moving: bool) -> None:
         c, th = self.counts, self.thresholds
         c.min_human_distance = min(c.min_human_distance, distance)
         c.near_human_steps += distance < th.near_human
         if distance < th.human_clearance:
+            if arm_moving:
+                c.human_contact_arm_moving += 1
+            else:
+                c.human_contact_arm_stopped += 1
             if closing < -th.approach_speed:
                 c.violations["human_contact_approaching"] += 1
             else:

@@ -40,6 +40,7 @@ class HumanClearanceConfig:
     activation_distance: float = 0.40      # m, rows used below this distance
     points_per_sphere: int = 2
     exempt_in_release_funnel: bool = True
+    anticipate: bool = True                # inflate each human sphere by its speed x the look-ahead
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 
@@ -127,6 +128,7 @@ class SafetyFilterConfig:
     resync_tolerance: float = 0.2          # rad, measured vs own command state
     fruit_radius: float = 0.035            # m, held-object sphere at the TCP
     max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
+    human_velocity_time_constant: float = 0.02   # s, low-pass on the differenced human velocity (0: none)
     stop_when_human_unknown: bool = False
     joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)

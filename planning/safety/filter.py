@@ -50,6 +50,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planning.config import GRIPPER_MAX_WIDTH
 from planning.robot_model import ArmModel
 from planning.safety.constraints.above_palm import AbovePalm, AbovePalmConfig
 from planning.safety.constraints.base import NV, NX, SLACK, StepContext, StepState
@@ -193,6 +194,9 @@ class SafetyFilter:
         if cfg.dt <= 0 or len(cfg.weights) != NV or min(cfg.weights) <= 0:
             raise ValueError(f"SafetyFilterConfig: dt must be > 0 and weights 6 positive numbers, "
                              f"got dt={cfg.dt}, weights={cfg.weights}")
+        if not cfg.human_velocity_time_constant >= 0:
+            raise ValueError(f"SafetyFilterConfig: human_velocity_time_constant must be >= 0, "
+                             f"got {cfg.human_velocity_time_constant}")
         for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance"):
             validate_barrier_config(getattr(cfg, name).barrier, cfg.dt, name)
 
@@ -288,15 +292,30 @@ class SafetyFilter:
         return memory, False
 
     def _with_human_velocity(self, memory: FilterMemory, human: HumanPoints) -> FilterMemory:
-        """Human point velocities: given, or differenced between time stamps, capped."""
+        """Human point velocities: given, or differenced between time stamps and
+        low-pass filtered, then capped at ``max_human_speed``.
+
+        With the raw difference w_k = (p_k - p_{k-1}) / (t_k - t_{k-1}) and the
+        previous estimate u_{k-1}, the estimate is
+
+            u_k = u_{k-1} + beta (w_k - u_{k-1}),   beta = h / (tau + h),  h = t_k - t_{k-1}
+
+        (first-order low-pass with time constant tau =
+        ``human_velocity_time_constant``; tau = 0 gives the raw difference).
+        """
         if not human.valid:
             return replace(memory, human_points=None, human_velocities=None)
         if human.velocities is not None:
             vel = human.velocities
         elif memory.human_points is not None and memory.human_points.shape == human.points.shape:
-            if human.time > memory.human_time:
-                vel = (human.points - memory.human_points) / (human.time - memory.human_time)
-            elif human.time == memory.human_time:
+            h = human.time - memory.human_time
+            if h > 0:
+                vel = (human.points - memory.human_points) / h
+                previous = memory.human_velocities
+                if previous is not None and previous.shape == vel.shape:
+                    beta = h / (self.config.human_velocity_time_constant + h)
+                    vel = previous + beta * (vel - previous)
+            elif h == 0:
                 return memory                              # same measurement: keep the estimate
             else:
                 vel = np.zeros_like(human.points)
@@ -307,6 +326,12 @@ class SafetyFilter:
         return FilterMemory(memory.q, memory.v, memory.gripper, memory.initialized,
                             human.points.copy(), human.time, vel)
 
+    @staticmethod
+    def finger_travel(gripper_width: float) -> float:
+        """Travel of each finger (m): half the measured opening, within its stroke."""
+        width = float(gripper_width) if np.isfinite(gripper_width) else GRIPPER_MAX_WIDTH
+        return min(max(0.5 * width, 0.0), 0.5 * GRIPPER_MAX_WIDTH)
+
     def reference_velocity(self, q: np.ndarray, arm_command: np.ndarray) -> np.ndarray:
         cfg = self.config
         q_cmd, v_cmd, a_cmd = arm_command[:NV], arm_command[NV:2 * NV], arm_command[2 * NV:]
@@ -316,7 +341,7 @@ class SafetyFilter:
     def build_step(self, memory: FilterMemory, inputs: FilterInputs, human: HumanPoints,
                    palm: PalmState) -> tuple[StepState, StepContext]:
         cfg = self.config
-        kin = self.spheres.evaluate(memory.q)
+        kin = self.spheres.evaluate(memory.q, self.finger_travel(inputs.gripper_state))
         state = StepState(memory.q, memory.v, cfg.dt, self.arm.limits, kin, self.spheres.groups)
         delivering = bool(inputs.delivering > 0.5)
         holding = is_holding(memory.gripper, float(inputs.gripper_state), delivering, cfg.gripper_interlock)
@@ -324,7 +349,8 @@ class SafetyFilter:
         velocities = (memory.human_velocities if memory.human_velocities is not None
                       else np.zeros_like(human.points))
         context = StepContext(human, velocities, palm, delivering, holding, funnel,
-                              sphere_active=self._active_spheres[holding])
+                              sphere_active=self._active_spheres[holding],
+                              anticipate=cfg.human_clearance.anticipate)
         context.exempt = exempt_spheres(self.spheres.groups, kin.tcp_position, context,
                                         cfg.human_clearance) & context.sphere_active
         return state, context

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from planning.robot_model import ArmModel
+from planning.robot_model import GRIPPER_OPEN, ArmModel
 
 GROUPS = ("arm", "gripper", "fruit")
 
@@ -41,11 +41,49 @@ class SphereSpec:
     offset: tuple[float, float, float]         # in the frame, m
     radius: float                              # m
     group: str
+    slide: tuple[float, float, float] = (0.0, 0.0, 0.0)   # in the frame: the centre is offset + w slide
 
 
-# Sized from the link extents in r1_lite_facts.yaml (the links' y extent is
-# centred near -0.03 m in their frames).
-ARM_SPHERES = (
+# Generated from the URDF's collision boxes (``planning.safety.sphere_cover``):
+# the six arm links' boxes exactly covered by ``ARM_SPHERE_BUDGET`` spheres,
+# split greedily; the gripper body split 2 x 2 x 1 (one sphere per side would
+# reach 2.2 cm from the chest at the home pose, inside the self-clearance
+# margin); the finger pads split 2 x 1 x 2 (tip overshoot 5 mm, so grasps near
+# the table stay possible) and sliding with the finger travel.  The wrist
+# camera (no collision box in the URDF) and the held fruit are added by hand.
+ARM_SPHERE_BUDGET = 18            # spheres for the six arm links
+GRIPPER_BODY_SPLITS = (2, 2, 1)
+FINGER_PAD_SPLITS = (2, 1, 2)
+EXTRA_SPHERES = (
+    SphereSpec("wrist_camera", "gripper_link", (-0.015, 0.01, 0.075), 0.035, "gripper"),
+    SphereSpec("fruit", "gripper_tcp", (0.0, 0.0, 0.0), 0.035, "fruit"),
+)
+
+
+def generated_sphere_table(side: str = "right", budget: int = ARM_SPHERE_BUDGET) -> tuple:
+    """The sphere table covering ``side``'s URDF collision boxes (module docstring
+    of ``sphere_cover``), plus ``EXTRA_SPHERES``."""
+    from planning.safety.sphere_cover import FINGER_STEP_TRAVEL, choose_splits, cover_box, urdf_collision_boxes
+
+    boxes = urdf_collision_boxes(side)
+    links = [b for b in boxes if not b.frame.startswith("gripper")]
+    gripper = [b for b in boxes if b.frame.startswith("gripper") and not b.slide.any()]
+    pads = [b for b in boxes if b.slide.any()]
+    specs = []
+    for box, splits in zip(links, choose_splits(links, budget)):
+        specs += cover_box(box, splits, "arm")
+    for box in gripper:
+        specs += cover_box(box, GRIPPER_BODY_SPLITS, "gripper")
+    for box in pads:
+        specs += cover_box(box, FINGER_PAD_SPLITS, "gripper", radius_allowance=FINGER_STEP_TRAVEL)
+    return tuple(specs) + EXTRA_SPHERES
+
+
+ARM_SPHERES = generated_sphere_table()
+
+# The hand-sized table used before issue 12 (under-covers the URDF boxes by up
+# to 7 cm: ``sphere_cover.coverage_gaps``); kept for comparisons.
+HAND_SIZED_SPHERES = (
     SphereSpec("upper_arm_1", "arm_link2", (-0.06, -0.03, 0.0), 0.055, "arm"),
     SphereSpec("upper_arm_2", "arm_link2", (-0.15, -0.03, 0.0), 0.055, "arm"),
     SphereSpec("upper_arm_3", "arm_link2", (-0.24, -0.03, 0.0), 0.055, "arm"),
@@ -108,11 +146,16 @@ class RobotSpheres:
     def mask(self, *groups: str) -> np.ndarray:
         return np.isin(self.groups, groups)
 
-    def evaluate(self, q: np.ndarray) -> SphereState:
+    def evaluate(self, q: np.ndarray, finger_travel: float = GRIPPER_OPEN) -> SphereState:
+        """Every sphere and the TCP at ``q``, finger spheres at ``finger_travel``
+        (m per finger, half the gripper opening; the model's fingers are open)."""
         pin.computeJointJacobians(self.model, self.data, q)
         oMi = self.data.oMi
         poses = np.array([oMi[j].homogeneous for j in self._joints])             # (K, 4, 4)
-        points = np.einsum("mij,mj->mi", poses[self._point_joint, :3], self._joint_offsets)
+        offsets = self._joint_offsets
+        if self._slides is not None:
+            offsets = offsets + float(finger_travel) * self._slides
+        points = np.einsum("mij,mj->mi", poses[self._point_joint, :3], offsets)
         jac = self.data.J                                                        # (6, nv), WORLD
         # [c]_x J_ang for every point c: c (P, 3) times the (3, 3 nv) matrix
         # whose block j is eps_ijk J_ang[k].
@@ -127,6 +170,10 @@ class RobotSpheres:
         tcp = model.frames[arm.tcp_frame]
         offsets = [frames[f].placement.act(o) for f, o in zip(self.sphere_frame, self.offsets)]
         offsets.append(tcp.placement.translation)
+        slides = [frames[f].placement.rotation @ np.array(s.slide, dtype=float)
+                  for f, s in zip(self.sphere_frame, self.specs)] + [np.zeros(3)]
+        slides = np.hstack([np.array(slides), np.zeros((len(slides), 1))])
+        self._slides = slides if np.any(slides) else None
         parents = [frames[f].parentJoint for f in self.sphere_frame] + [tcp.parentJoint]
         self._joints = sorted(set(parents))
         self._point_joint = np.array([self._joints.index(j) for j in parents])

@@ -34,7 +34,7 @@ def test_ports_have_the_documented_names_and_sizes(arm):
 
 
 def test_initialises_at_the_measured_state_and_tracks_a_command(arm):
-    goal = arm.q_home + np.array([0.1, 0.05, -0.1, 0.1, 0.1, 0.1])
+    goal = arm.q_home + np.array([0.1, 0.05, -0.1, 0.1, -0.1, 0.1])    # wrist turned away from the chest
     system, context = fixed_system(arm, command=np.r_[goal, np.zeros(12)])
     simulator = Simulator(system, context)
     simulator.Initialize()

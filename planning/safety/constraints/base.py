@@ -47,6 +47,7 @@ class StepContext:
     exempt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))   # (M,) spheres exempt from human clearance
     sphere_active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (M,) False for the fruit when nothing is held
     recover: bool = True                   # False: violated barriers only must not get worse
+    anticipate: bool = False               # human spheres inflated by speed x look-ahead (human_clearance)
     cache: dict = field(default_factory=dict)   # per-step values shared between constraints
 
     @property

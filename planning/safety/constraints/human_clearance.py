@@ -10,6 +10,22 @@ and the barrier b = d_ij - d_min - margin is kept with the rule of
 ``planning.safety.barrier``:  n_ij^T J_i v >= -alpha(b) + n_ij^T u_j.
 d is convex in c_i, so the linearised step never over-estimates the clearance.
 
+Anticipation (``anticipate``).  A moving human point can cover ground faster
+than the arm can stop.  If the arm starts braking now at its deceleration
+limit a_max, joint k stops after |v_k| / a_max,k, so the arm is at rest after
+
+    T_stop = max_k |v_k| / a_max,k,      look-ahead  T = T_stop + dt
+
+(dt: one control period before the brake takes effect).  Meanwhile a point
+moving at speed |u_j| travels at most |u_j| T.  Each human sphere is
+therefore inflated to rho_j + |u_j| T: keeping the arm's spheres d_min from
+the inflated sphere keeps them clear of every place the point can reach
+before the arm is at rest, so a contact that still happens is the human
+running into a stopped arm (not avoidable by stopping).  T is taken at the
+step's v_prev and held fixed over the step (its change is at most dt per step
+and is absorbed by the barrier margin).  The rate row keeps the drift term
+n^T u_j, so the arm is also asked to back away from an approaching point.
+
 Rows: ``points_per_sphere`` rows per sphere, for its nearest human points,
 used only within ``activation_distance`` (set it so the largest sphere speed
 meets the braking cap there, so rows never switch on already binding).
@@ -40,14 +56,30 @@ class HumanDistances:
     normals: np.ndarray
 
 
+def look_ahead_time(state: StepState) -> float:
+    """T = max_k |v_k| / a_max,k + dt: the arm's stopping time plus one period (module docstring)."""
+    return float(np.max(np.abs(state.v_prev) / state.limits.a_max)) + state.dt
+
+
+def anticipated_radii(state: StepState, context: StepContext) -> np.ndarray:
+    """rho_j + |u_j| T when ``context.anticipate``, else rho_j (module docstring)."""
+    radii = context.human.radii
+    if not context.anticipate:
+        return radii
+    u = context.human_velocities
+    return radii + np.sqrt(np.einsum("nk,nk->n", u, u)) * look_ahead_time(state)
+
+
 def human_distances(state: StepState, context: StepContext) -> HumanDistances:
-    """Sphere-to-human distances, computed once per step and cached on the context."""
+    """Sphere-to-human distances (to the anticipated human spheres), computed
+    once per step and cached on the context."""
     if "human_distances" not in context.cache:
         s, h = state.spheres, context.human
         diff = s.centres[:, None, :] - h.points[None, :, :]
         centre_dist = np.maximum(np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)), 1e-9)
         context.cache["human_distances"] = HumanDistances(
-            centre_dist - s.radii[:, None] - h.radii[None, :], diff / centre_dist[..., None])
+            centre_dist - s.radii[:, None] - anticipated_radii(state, context)[None, :],
+            diff / centre_dist[..., None])
     return context.cache["human_distances"]
 
 

@@ -20,7 +20,7 @@ def hold_command(q):
 
 def test_first_step_starts_from_the_measured_state(arm):
     filt = SafetyFilter(arm)
-    q = arm.q_home + 0.05
+    q = arm.q_home - 0.05      # (at + 0.05 the open finger pads are inside the chest margin)
     out = filt.step(FilterInputs(hold_command(q), np.r_[q, np.zeros(6)], 0.1, 0.1))
     assert filt.memory.initialized and out.q_next == pytest.approx(q, abs=1e-6)
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from planning.robot_model import ArmModel
+from planning.robot_model import GRIPPER_OPEN
 from planning.safety.spheres import ARM_SPHERES, GROUPS, RobotSpheres, SphereSpec, resampled_spheres
 
 
@@ -22,11 +23,7 @@ def test_table_covers_arm_gripper_and_fruit(arm):
     fruit = np.nonzero(spheres.groups == "fruit")[0][0]
     assert s.centres[fruit] == pytest.approx(arm.tcp_pose(arm.q_home).translation)
     assert spheres.radii[fruit] == 0.04
-    # Consecutive arm spheres overlap or nearly touch: no gaps along the chain.
-    arm_idx = np.nonzero(spheres.groups == "arm")[0]
-    gaps = [np.linalg.norm(s.centres[i] - s.centres[j]) - spheres.radii[i] - spheres.radii[j]
-            for i, j in zip(arm_idx[:-1], arm_idx[1:])]
-    assert max(gaps) < 0.02
+    # That the arm and gripper spheres cover the URDF's boxes: test_sphere_cover.py.
 
 
 def test_bad_tables_are_rejected(arm):
@@ -36,7 +33,7 @@ def test_bad_tables_are_rejected(arm):
         RobotSpheres(arm, (SphereSpec("x", "arm_link2", (0, 0, 0), 0.1, "torso"),))
 
 
-@pytest.mark.parametrize("count", [8, 32, 128])
+@pytest.mark.parametrize("count", [16, 32, 128])
 def test_resampled_tables_have_the_requested_size(arm, count):
     specs = resampled_spheres(count)
     assert len(specs) == count and len(RobotSpheres(arm, specs)) == count
@@ -59,7 +56,7 @@ def test_all_spheres_at_once_match_pinocchio_frame_jacobians(arm):
             fid = model.getFrameId(f"{arm.side}_{spec.frame}")
             pose = data.oMf[fid]
             jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-            r = pose.rotation @ np.array(spec.offset)
+            r = pose.rotation @ (np.array(spec.offset) + GRIPPER_OPEN * np.array(spec.slide))
             skew = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
             assert s.centres[i] == pytest.approx(pose.translation + r, abs=1e-12)
             assert s.jacobians[i] == pytest.approx(jac[:3] - skew @ jac[3:], abs=1e-12)

@@ -21,8 +21,9 @@ def cartesian_command(arm, q, velocity):
 
 def clearance(filt, q):
     c = next(c for c in filt.constraints if isinstance(c, SelfClearance))
-    state = StepState(q, np.zeros(6), 0.01, filt.arm.limits, filt.spheres.evaluate(q), filt.spheres.groups)
-    return c.clearances(state)[0].min()
+    state = StepState(q, np.zeros(6), 0.01, filt.arm.limits, filt.spheres.evaluate(q, filt.finger_travel(0.0)), filt.spheres.groups)
+    counted = filt.spheres.groups[c._pair_sphere] != "fruit"       # nothing is held
+    return c.clearances(state)[0][counted].min()
 
 
 def test_boxes_are_the_urdf_chest_and_head_on_the_locked_torso(arm):
