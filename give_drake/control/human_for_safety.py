@@ -26,7 +26,7 @@ from pydrake.systems.framework import LeafSystem
 from give_drake.common.hand_types import KEYPOINT_NAMES
 from give_drake.station.human_model import (KEYPOINT_FRAMES, PALM_LENGTH, PALM_THICKNESS, PALM_WIDTH,
                                             SLEEVE_END, SLEEVE_RADIUS)
-from planning.safety.inputs import HumanPoints, PalmState, capsule_points
+from planning.safety.inputs import HumanPoints, PalmState, capsule_point_count, capsule_points
 
 FINGER_RADIUS = 0.012          # m at hand scale 1 (phalanx capsules: 0.0062-0.0115)
 PALM_SPLITS = (2, 2, 1)        # cells of the palm box, one covering sphere each
@@ -66,6 +66,14 @@ class TrueHumanForSafety(LeafSystem):
         self._forearm_radius = SLEEVE_RADIUS * hand_scale
         self._finger_radius = FINGER_RADIUS * hand_scale
         self._palm_radii = np.full(len(self._palm_P), palm_radius)
+        # Phalanx lengths are fixed (consecutive keypoints on one rigid link):
+        # fixed point counts keep the point set's size constant step to step.
+        rest = plant.CreateDefaultContext()
+        keypoints = [plant.GetFrameByName(name, human_instance).CalcPoseInWorld(rest).translation()
+                     for name in KEYPOINT_FRAMES]
+        self._bone_counts = [capsule_point_count(float(np.linalg.norm(keypoints[b] - keypoints[a])),
+                                                 self._finger_radius) for a, b in DIGIT_BONES]
+        self._forearm_count = capsule_point_count(float(np.linalg.norm(self._elbow_F)), self._forearm_radius)
         self._poses = self.DeclareAbstractInputPort("body_poses",
                                                     AbstractValue.Make([RigidTransform()]))
         self._palm_in = self.DeclareAbstractInputPort("palm", AbstractValue.Make(PalmState()))
@@ -80,13 +88,14 @@ class TrueHumanForSafety(LeafSystem):
         poses = self._poses.Eval(context)
         keypoints = np.array([poses[body] @ p for body, p in self._frames])
         parts = [(keypoints, np.full(len(keypoints), self._finger_radius))]
-        for a, b in DIGIT_BONES:
-            points, radii = capsule_points(keypoints[a], keypoints[b], self._finger_radius)
+        for (a, b), count in zip(DIGIT_BONES, self._bone_counts):
+            points, radii = capsule_points(keypoints[a], keypoints[b], self._finger_radius, count=count)
             parts.append((points[1:-1], radii[1:-1]))       # the ends are keypoints already
         X_WP = poses[self._palm_body]
         parts.append(((X_WP.rotation().matrix() @ self._palm_P.T).T + X_WP.translation(), self._palm_radii))
         X_WF = poses[self._forearm]
-        parts.append(capsule_points(X_WF.translation(), X_WF @ self._elbow_F, self._forearm_radius))
+        parts.append(capsule_points(X_WF.translation(), X_WF @ self._elbow_F, self._forearm_radius,
+                                    count=self._forearm_count))
         output.set_value(HumanPoints(points=np.vstack([p for p, _ in parts]),
                                      radii=np.concatenate([r for _, r in parts]),
                                      valid=True, time=context.get_time()))

@@ -126,10 +126,13 @@ class SafetyFilterConfig:
     weights: list[float] = field(default_factory=lambda: [1.0] * 6)
     regularization: float = 1.0e-3     # pull towards the previous velocity
     resync_tolerance: float = 0.2          # rad, measured vs own command state
+    yield_to_push: bool = True             # adopt the measured state when the human pushed the arm clear
+    yield_tolerance: float = 0.005         # rad of tracking error before a push is looked for
     fruit_radius: float = 0.035            # m, held-object sphere at the TCP
     max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
-    human_velocity_time_constant: float = 0.02   # s, low-pass on the differenced human velocity (0: none)
+    human_velocity_time_constant: float = 0.01   # s, low-pass on the differenced human velocity (0: none)
     stop_when_human_unknown: bool = False
+    least_shortfall: bool = False          # a last-resort QP (every barrier shares one slack) before a safe stop
     joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
     joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)

@@ -16,8 +16,31 @@ Fallback: if the QP is infeasible or unsolved, it is solved once more with
 violated barriers asking only "do not get worse" (no recovery) and the
 speed-separation slack freed (diagnostics.fallback says so).
 
+Least shortfall (``least_shortfall``): if the fallback QP fails too (several barriers, each
+reachable alone, cannot be met together within the joint box), it is solved
+once more with every barrier row softened by the one slack sigma >= 0,
+
+    g_r^T v + sigma >= lo_r   (every barrier row r),   joint box hard,
+    minimise  (v - v_prev)^T W (v - v_prev) + eps ||v - v_prev||^2 + w_s sigma^2 + SHORTFALL_WEIGHT sigma
+
+which is always feasible when the box is (sigma large enough) and, the
+linear weight being large (an exact penalty), meets every barrier whenever
+that is possible and otherwise makes the largest shortfall as small as the
+box allows: the arm backs away from all barriers as well as it can instead
+of braking blindly (diagnostics.fallback = "least shortfall").  The
+reference is the previous velocity: no progress towards the policy's goal.
+
+Yielding to a push (``yield_to_push``): when the human pushes the arm, the
+plant leaves the command state and the PD would drive it back into the
+person.  So when the measured q is more than ``yield_tolerance`` from the
+command state q_c, the command state is inside the human clearance
+(min_ij d_ij(q_c) < d_min, distances to the human spheres without
+anticipation) and the measured state is farther from the human
+(min d(q) > min d(q_c)), the filter re-syncs to the measured state (q, v):
+the arm gives way to the push instead of springing back (diagnostics.yielded).
+
 Safe stop: if an input is NaN/inf (or the human is unknown and
-``stop_when_human_unknown``), or the fallback QP fails too, every joint
+``stop_when_human_unknown``), or the least-shortfall QP fails too, every joint
 decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
 then holds; the gripper keeps its last command; the reason is reported.  This
 respects the position limits because the braking-distance bound held before.
@@ -74,6 +97,8 @@ from planning.safety.config import SafetyFilterConfig
 
 
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
+SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
+BARRIER_CONSTRAINTS = ("human_clearance", "above_palm", "table_clearance", "self_clearance")
 
 
 @dataclass
@@ -111,6 +136,7 @@ class SafetyDiagnostics:
     safe_stop_reason: str = ""         # "" when the QP's answer was used
     fallback: str = ""                 # set when the fallback QP was used
     resynced: bool = False
+    yielded: bool = False              # re-synced because the human pushed the arm clear
     holding: bool = False
     exempt: bool = False               # gripper/fruit exempt (release funnel)
     gripper_blocked: bool = False
@@ -185,7 +211,11 @@ class SafetyFilter:
     def _sparsity_pattern(self) -> np.ndarray:
         """Box rows: the identity; every constraint's ``column_pattern``; the slack row."""
         parts = [np.eye(NV, NX, dtype=bool)] if self.box_constraints else []
-        parts += [c.column_pattern() for c in self.row_constraints]
+        for c in self.row_constraints:
+            pattern = c.column_pattern()
+            if c.name in BARRIER_CONSTRAINTS:
+                pattern[:, SLACK] = True            # softened only in the least-shortfall QP
+            parts.append(pattern)
         parts.append(np.eye(1, NX, SLACK, dtype=bool))
         return np.vstack(parts)
 
@@ -218,11 +248,14 @@ class SafetyFilter:
         memory, resynced = self._synced(memory, arm_state, inputs.gripper_state)
         if reason:
             return self._safe_stop(memory, reason, resynced, start)
+        memory, yielded = self._yielded(memory, arm_state, human, inputs.gripper_state)
+        resynced = resynced or yielded
         memory = self._with_human_velocity(memory, human)
         output = self._solve_step(memory, arm_command, inputs, human, palm, resynced)
         if output is None:
             return self._safe_stop(memory, self._last_qp_reason, resynced, start)
         output.diagnostics.step_time = time.perf_counter() - start
+        output.diagnostics.yielded = yielded
         new_memory = FilterMemory(output.q_next, output.v, output.gripper, memory.initialized,
                                   memory.human_points, memory.human_time, memory.human_velocities)
         return output, new_memory
@@ -290,6 +323,27 @@ class SafetyFilter:
         if np.abs(q_meas - memory.q).max() > self.config.resync_tolerance:
             return replace(memory, q=q_meas.copy(), v=v_meas.copy()), True
         return memory, False
+
+    def _yielded(self, memory: FilterMemory, arm_state: np.ndarray, human: HumanPoints, gripper_state):
+        """Re-sync to the measured state when the human pushed the arm clear (module docstring)."""
+        cfg = self.config
+        q_meas = arm_state[:NV]
+        if not (cfg.yield_to_push and human.valid and len(human.points)
+                and np.abs(q_meas - memory.q).max() > cfg.yield_tolerance):
+            return memory, False
+        travel = self.finger_travel(gripper_state)
+        d_cmd = self._human_clearance(memory.q, human, travel)
+        if d_cmd >= cfg.human_clearance.d_min or self._human_clearance(q_meas, human, travel) <= d_cmd:
+            return memory, False
+        return replace(memory, q=q_meas.copy(), v=arm_state[NV:].copy()), True
+
+    def _human_clearance(self, q: np.ndarray, human: HumanPoints, travel: float) -> float:
+        """Smallest surface distance between the (non-fruit) robot spheres at q and the human spheres."""
+        kin = self.spheres.evaluate(q, travel)
+        body = self._active_spheres[False]
+        diff = kin.centres[body, None, :] - human.points[None]
+        distance = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)) - kin.radii[body, None] - human.radii[None]
+        return float(distance.min())
 
     def _with_human_velocity(self, memory: FilterMemory, human: HumanPoints) -> FilterMemory:
         """Human point velocities: given, or differenced between time stamps and
@@ -374,6 +428,11 @@ class SafetyFilter:
             retry.solve_time += result.solve_time
             retry.iterations += result.iterations
             result, fallback = retry, "no recovery, speed slack"
+        if not result.accepted and cfg.least_shortfall:
+            last = self._least_shortfall(state, context, memory.v)
+            last.solve_time += result.solve_time
+            last.iterations += result.iterations
+            result, fallback = last, "least shortfall"
         self._last_result = result
         if not result.accepted:
             self._last_qp_reason = f"qp {result.status}"
@@ -387,6 +446,20 @@ class SafetyFilter:
         diag = self._diagnostics(result, state, context, resynced, blocked)
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
+
+    def _least_shortfall(self, state: StepState, context: StepContext, v_prev: np.ndarray):
+        """The last-resort QP (module docstring): every barrier row shares sigma."""
+        cfg = self.config
+        context.recover = False
+        context.cache.clear()
+        A, lo, hi = self.assemble(state, context, slack=True)
+        for c, rows in zip(self.row_constraints, self.row_slices):
+            if c.name in BARRIER_CONSTRAINTS:
+                used = np.isfinite(lo[rows])
+                A[rows][used, SLACK] = 1.0
+        c = np.empty(NX)
+        c[:NV], c[SLACK] = -2.0 * (self.weights + cfg.regularization) * v_prev, SHORTFALL_WEIGHT
+        return self.qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):
         """(A, lo, hi) of the QP: one identity block with the intersected joint

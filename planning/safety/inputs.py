@@ -75,18 +75,30 @@ class PalmState:
         return normal / math.sqrt(float(normal @ normal))       # = np.linalg.norm for a 3-vector
 
 
-def capsule_points(start, end, radius: float, spacing: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def capsule_point_count(length: float, radius: float, spacing: float | None = None) -> int:
+    """How many points ``capsule_points`` puts on an axis of ``length``."""
+    spacing = radius if spacing is None else spacing
+    return max(2, int(np.ceil(length / spacing - 1e-9)) + 1)
+
+
+def capsule_points(start, end, radius: float, spacing: float | None = None,
+                   count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Points along a capsule's axis and radii whose spheres cover the capsule.
 
     Spheres of radius R spaced s apart along the axis leave a dip between them;
     giving each the radius sqrt(R^2 + (s/2)^2) covers the whole capsule, so the
     approximation is conservative.  Default spacing: R (radius grows by 12%).
+    ``count`` fixes the number of points (a caller whose capsule has a fixed
+    length passes it, so the point set keeps its size from step to step and
+    the filter can difference it).
     """
     start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
     if radius <= 0:
         raise ValueError(f"capsule radius must be positive, got {radius}")
-    spacing = radius if spacing is None else spacing
-    count = max(2, int(np.ceil(np.linalg.norm(end - start) / spacing)) + 1)
+    if count is None:
+        count = capsule_point_count(float(np.linalg.norm(end - start)), radius, spacing)
+    elif count < 2:
+        raise ValueError(f"capsule_points: count must be >= 2, got {count}")
     t = np.linspace(0.0, 1.0, count)[:, None]
     points = start + t * (end - start)
     step = np.linalg.norm(end - start) / (count - 1)
