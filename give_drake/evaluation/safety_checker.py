@@ -21,7 +21,9 @@ A human contact (signed distance below ``human_clearance``) is a violation when
 the robot's own motion closes the gap there: with the witness points p_A, p_B and
 the unit normal n (moving A along n increases the distance), the robot's share
 of the distance rate is  d' = n . v_R (robot is A) or -n . v_R (robot is B), where
-v_R = J_v(p_R) v is the velocity of the robot's witness point with the human
+v_R = J_v(p_R) v_arm is the velocity of the robot's witness point due to the
+right arm's joints alone (the joints the filter commands; the torso's own PD
+springing back after a push is not the filter's motion), with the human
 frozen; a violation is d' < -``approach_speed``.  A person can walk into a robot
 at rest or one backing away (ISO/TS 15066's speed-and-separation monitoring asks
 only that the robot not drive into them); those contacts are counted apart
@@ -230,7 +232,10 @@ class SafetyChecker:
         J = plant.CalcJacobianTranslationalVelocity(
             plant_context, JacobianWrtVariable.kV, body.body_frame(), p_B,
             plant.world_frame(), plant.world_frame())
-        v_R = J @ plant.GetVelocities(plant_context)
+        v = plant.GetVelocities(plant_context)
+        v_arm = np.zeros_like(v)
+        v_arm[self._v_index] = v[self._v_index]          # the arm's joints: what the filter commands
+        v_R = J @ v_arm
         rate = float(pair.nhat_BA_W @ v_R)
         return rate if robot_is_a else -rate
 

@@ -69,7 +69,9 @@ class TableClearanceConfig:
 class SelfClearanceConfig:
     enabled: bool = True
     margin: float = 0.02
-    groups: list[str] = field(default_factory=lambda: ["gripper", "fruit"])
+    # The arm's links too: the independent checker found the upper arm
+    # swinging into the chest (3 cm) when the gripper backed away from a hand.
+    groups: list[str] = field(default_factory=lambda: ["arm", "gripper", "fruit"])
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 
@@ -132,7 +134,7 @@ class SafetyFilterConfig:
     max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
     human_velocity_time_constant: float = 0.01   # s, low-pass on the differenced human velocity (0: none)
     stop_when_human_unknown: bool = False
-    least_shortfall: bool = False          # a last-resort QP (every barrier shares one slack) before a safe stop
+    least_shortfall: bool = True           # a last-resort QP (the human rows share one slack) before a safe stop
     joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
     joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)

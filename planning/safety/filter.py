@@ -21,14 +21,15 @@ reachable alone, cannot be met together within the joint box), it is solved
 once more with every barrier row softened by the one slack sigma >= 0,
 
     g_r^T v + sigma >= lo_r   (every barrier row r),   joint box hard,
-    minimise  (v - v_prev)^T W (v - v_prev) + eps ||v - v_prev||^2 + w_s sigma^2 + SHORTFALL_WEIGHT sigma
+    minimise  v^T (W + eps I) v + w_s sigma^2 + SHORTFALL_WEIGHT sigma
 
-which is always feasible when the box is (sigma large enough) and, the
-linear weight being large (an exact penalty), meets every barrier whenever
-that is possible and otherwise makes the largest shortfall as small as the
-box allows: the arm backs away from all barriers as well as it can instead
-of braking blindly (diagnostics.fallback = "least shortfall").  The
-reference is the previous velocity: no progress towards the policy's goal.
+which is feasible whenever the box and the hard rows are (sigma large
+enough) and, the linear weight being large (an exact penalty), meets every
+human row whenever that is possible and otherwise makes the largest
+shortfall as small as the box allows: the arm backs away from the person as
+well as it can instead of braking blindly (diagnostics.fallback = "least shortfall").  The
+reference is rest (v = 0): among the least-shortfall velocities the slowest,
+no progress towards the policy's goal.
 
 Yielding to a push (``yield_to_push``): when the human pushes the arm, the
 plant leaves the command state and the PD would drive it back into the
@@ -98,7 +99,7 @@ from planning.safety.config import SafetyFilterConfig
 
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
 SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
-BARRIER_CONSTRAINTS = ("human_clearance", "above_palm", "table_clearance", "self_clearance")
+SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
 
 
 @dataclass
@@ -213,7 +214,7 @@ class SafetyFilter:
         parts = [np.eye(NV, NX, dtype=bool)] if self.box_constraints else []
         for c in self.row_constraints:
             pattern = c.column_pattern()
-            if c.name in BARRIER_CONSTRAINTS:
+            if c.name in SOFTENED_CONSTRAINTS:
                 pattern[:, SLACK] = True            # softened only in the least-shortfall QP
             parts.append(pattern)
         parts.append(np.eye(1, NX, SLACK, dtype=bool))
@@ -429,7 +430,7 @@ class SafetyFilter:
             retry.iterations += result.iterations
             result, fallback = retry, "no recovery, speed slack"
         if not result.accepted and cfg.least_shortfall:
-            last = self._least_shortfall(state, context, memory.v)
+            last = self._least_shortfall(state, context)
             last.solve_time += result.solve_time
             last.iterations += result.iterations
             result, fallback = last, "least shortfall"
@@ -447,18 +448,17 @@ class SafetyFilter:
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
 
-    def _least_shortfall(self, state: StepState, context: StepContext, v_prev: np.ndarray):
-        """The last-resort QP (module docstring): every barrier row shares sigma."""
-        cfg = self.config
+    def _least_shortfall(self, state: StepState, context: StepContext):
+        """The last-resort QP (module docstring): the human rows share sigma."""
         context.recover = False
         context.cache.clear()
         A, lo, hi = self.assemble(state, context, slack=True)
         for c, rows in zip(self.row_constraints, self.row_slices):
-            if c.name in BARRIER_CONSTRAINTS:
+            if c.name in SOFTENED_CONSTRAINTS:
                 used = np.isfinite(lo[rows])
                 A[rows][used, SLACK] = 1.0
         c = np.empty(NX)
-        c[:NV], c[SLACK] = -2.0 * (self.weights + cfg.regularization) * v_prev, SHORTFALL_WEIGHT
+        c[:NV], c[SLACK] = 0.0, SHORTFALL_WEIGHT
         return self.qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):

@@ -1,4 +1,4 @@
-"""Simple self clearance: the gripper (and held fruit) keep clear of the
+"""Simple self clearance: the arm's links, the gripper (and held fruit) keep clear of the
 chest and head boxes of ``torso_link3`` (the same boxes as the URDF's
 collision geometry, placed with the arm model's locked torso); CBF form, see
 ``box_clearance``."""

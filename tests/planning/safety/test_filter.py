@@ -93,18 +93,30 @@ def test_far_measured_state_re_syncs_the_command_state(arm):
     assert np.max(np.abs(out.q_next - far)) < 1e-3 and np.max(np.abs(out.q_next - near)) > 0.04
 
 
-def test_hands_closing_in_from_both_sides_end_in_a_safe_stop(arm):
-    """Two hands pushing the gripper from opposite sides: no velocity keeps
-    both clearances, even without recovery; the filter must say so."""
-    filt = SafetyFilter(arm)
+def closing_in_from_both_sides(arm, least_shortfall):
+    filt = SafetyFilter(arm, SafetyFilterConfig(least_shortfall=least_shortfall))
     filt.reset(arm.q_home, gripper=0.1)
     tcp = arm.tcp_pose(arm.q_home).translation
     points = np.array([tcp + [0, 0.09, 0], tcp - [0, 0.09, 0]])
     velocities = np.array([[0, -0.5, 0], [0, 0.5, 0]])
     human = HumanPoints(points, np.array([0.01, 0.01]), True, 0.0, velocities)
-    out = filt.step(FilterInputs(hold_command(arm.q_home), np.r_[arm.q_home, np.zeros(6)], 0.1, 0.1, human))
+    return filt.step(FilterInputs(hold_command(arm.q_home), np.r_[arm.q_home, np.zeros(6)], 0.1, 0.1, human))
+
+
+def test_hands_closing_in_from_both_sides_end_in_a_safe_stop_without_the_last_resort_qp(arm):
+    """Two hands pushing the gripper from opposite sides: no velocity keeps
+    both clearances, even without recovery; the filter must say so."""
+    out = closing_in_from_both_sides(arm, least_shortfall=False)
     assert out.diagnostics.safe_stop_reason.startswith("qp")
     assert np.all(out.v == 0)
+
+
+def test_hands_closing_in_from_both_sides_get_the_least_shortfall_answer(arm):
+    """With the last-resort QP (default) the same squeeze is answered, not
+    stopped blindly: within the acceleration limit, from rest."""
+    out = closing_in_from_both_sides(arm, least_shortfall=True)
+    assert out.diagnostics.safe_stop_reason == "" and out.diagnostics.fallback == "least shortfall"
+    assert np.all(np.abs(out.v) <= arm.limits.a_max * DT + 1e-9)
 
 
 def test_diagnostics_report_timing_and_active_constraints(arm):
