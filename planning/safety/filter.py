@@ -21,15 +21,16 @@ reachable alone, cannot be met together within the joint box), it is solved
 once more with every barrier row softened by the one slack sigma >= 0,
 
     g_r^T v + sigma >= lo_r   (every barrier row r),   joint box hard,
-    minimise  v^T (W + eps I) v + w_s sigma^2 + SHORTFALL_WEIGHT sigma
+    minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + w_s sigma^2 + SHORTFALL_WEIGHT sigma
 
 which is feasible whenever the box and the hard rows are (sigma large
 enough) and, the linear weight being large (an exact penalty), meets every
 human row whenever that is possible and otherwise makes the largest
 shortfall as small as the box allows: the arm backs away from the person as
 well as it can instead of braking blindly (diagnostics.fallback = "least shortfall").  The
-reference is rest (v = 0): among the least-shortfall velocities the slowest,
-no progress towards the policy's goal.
+reference is the previous velocity: no progress towards the policy's goal
+(rest as the reference was tried: in the closed-loop bench it let the arm
+close more contacts, 103 against 59 steps in one case).
 
 Yielding to a push (``yield_to_push``): when the human pushes the arm, the
 plant leaves the command state and the PD would drive it back into the
@@ -458,7 +459,7 @@ class SafetyFilter:
                 used = np.isfinite(lo[rows])
                 A[rows][used, SLACK] = 1.0
         c = np.empty(NX)
-        c[:NV], c[SLACK] = 0.0, SHORTFALL_WEIGHT
+        c[:NV], c[SLACK] = -2.0 * (self.weights + self.config.regularization) * state.v_prev, SHORTFALL_WEIGHT
         return self.qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):

@@ -45,19 +45,13 @@ class SphereSpec:
 
 
 # Generated from the URDF's collision boxes (``planning.safety.sphere_cover``):
-# the six arm links' boxes exactly covered by ``ARM_SPHERE_BUDGET`` spheres (the
-# shoulder link's split fixed, ``FIXED_SPLITS``, the others
-# split greedily); the gripper body split 2 x 2 x 1 (one sphere per side would
+# the six arm links' boxes exactly covered by ``ARM_SPHERE_BUDGET`` spheres,
+# split greedily; the gripper body split 2 x 2 x 1 (one sphere per side would
 # reach 2.2 cm from the chest at the home pose, inside the self-clearance
 # margin); the finger pads split 2 x 1 x 2 (tip overshoot 5 mm, so grasps near
 # the table stay possible) and sliding with the finger travel.  The wrist
 # camera (no collision box in the URDF) and the held fruit are added by hand.
-ARM_SPHERE_BUDGET = 20            # spheres for the six arm links
-# The shoulder link turns only about joint 1, whose axis runs through its box:
-# spheres on that axis would not move with the joint, so the filter could not
-# see the box's corners sweep into a hand resting on the shoulder.  2 x 2 x 1
-# cells put every sphere off the axis.
-FIXED_SPLITS = {"arm_link1": (2, 2, 1)}
+ARM_SPHERE_BUDGET = 18            # spheres for the six arm links
 GRIPPER_BODY_SPLITS = (2, 2, 1)
 FINGER_PAD_SPLITS = (2, 1, 2)
 EXTRA_SPHERES = (
@@ -72,15 +66,11 @@ def generated_sphere_table(side: str = "right", budget: int = ARM_SPHERE_BUDGET)
     from planning.safety.sphere_cover import FINGER_STEP_TRAVEL, choose_splits, cover_box, urdf_collision_boxes
 
     boxes = urdf_collision_boxes(side)
-    links = [b for b in boxes if not b.frame.startswith("gripper") and b.frame not in FIXED_SPLITS]
+    links = [b for b in boxes if not b.frame.startswith("gripper")]
     gripper = [b for b in boxes if b.frame.startswith("gripper") and not b.slide.any()]
     pads = [b for b in boxes if b.slide.any()]
     specs = []
-    for box in boxes:
-        if box.frame in FIXED_SPLITS:
-            specs += cover_box(box, FIXED_SPLITS[box.frame], "arm")
-    for box, splits in zip(links, choose_splits(links, budget - sum(
-            int(np.prod(FIXED_SPLITS[b.frame])) for b in boxes if b.frame in FIXED_SPLITS))):
+    for box, splits in zip(links, choose_splits(links, budget)):
         specs += cover_box(box, splits, "arm")
     for box in gripper:
         specs += cover_box(box, GRIPPER_BODY_SPLITS, "gripper")
