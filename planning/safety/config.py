@@ -69,9 +69,11 @@ class TableClearanceConfig:
 class SelfClearanceConfig:
     enabled: bool = True
     margin: float = 0.02
-    # The arm's links too: the independent checker found the upper arm
-    # swinging into the chest (3 cm) when the gripper backed away from a hand.
-    groups: list[str] = field(default_factory=lambda: ["arm", "gripper", "fruit"])
+    groups: list[str] = field(default_factory=lambda: ["gripper", "fruit"])
+    # Counted only in the least-shortfall QP (constraints/self_clearance.py),
+    # with their own margin (their spheres overshoot the link boxes by 1-3 cm).
+    last_resort_groups: list[str] = field(default_factory=lambda: ["arm"])
+    arm_margin: float = 0.0
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 

@@ -452,6 +452,7 @@ class SafetyFilter:
     def _least_shortfall(self, state: StepState, context: StepContext):
         """The last-resort QP (module docstring): the human rows share sigma."""
         context.recover = False
+        context.last_resort = True
         context.cache.clear()
         A, lo, hi = self.assemble(state, context, slack=True)
         for c, rows in zip(self.row_constraints, self.row_slices):

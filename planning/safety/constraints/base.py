@@ -48,6 +48,7 @@ class StepContext:
     sphere_active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (M,) False for the fruit when nothing is held
     recover: bool = True                   # False: violated barriers only must not get worse
     anticipate: bool = False               # human spheres inflated by speed x look-ahead (human_clearance)
+    last_resort: bool = False              # the filter's least-shortfall QP (self clearance adds the arm's links)
     cache: dict = field(default_factory=dict)   # per-step values shared between constraints
 
     @property

@@ -1,7 +1,14 @@
-"""Simple self clearance: the arm's links, the gripper (and held fruit) keep clear of the
+"""Simple self clearance: the gripper (and held fruit) keep clear of the
 chest and head boxes of ``torso_link3`` (the same boxes as the URDF's
 collision geometry, placed with the arm model's locked torso); CBF form, see
-``box_clearance``."""
+``box_clearance``.
+
+The arm's link spheres (``last_resort_groups``, margin ``arm_margin``) count
+only in the filter's least-shortfall QP: there the arm backs away from a
+person as well as it can, and the independent checker found it then swung
+the upper arm into the chest (3 cm).  In normal steps they are left out: the
+upper-arm spheres overshoot their box by 3.3 cm and would block the expert's
+reach to the table."""
 
 from dataclasses import dataclass, field
 
@@ -9,6 +16,7 @@ import numpy as np
 
 from planning.robot_model import ArmModel
 from planning.safety.barrier import BarrierConfig
+from planning.safety.constraints.base import StepContext
 from planning.safety.constraints.box_clearance import SphereBoxClearance
 from planning.safety.geometry import Box
 from planning.safety.config import SelfClearanceConfig
@@ -36,5 +44,12 @@ class SelfClearance(SphereBoxClearance):
 
     def __init__(self, arm: ArmModel, sphere_groups, config: SelfClearanceConfig | None = None):
         self.config = config or SelfClearanceConfig()
-        super().__init__(body_boxes(arm), sphere_groups, self.config.groups,
-                         self.config.margin, self.config.barrier)
+        groups = list(self.config.groups) + [g for g in self.config.last_resort_groups
+                                             if g not in self.config.groups]
+        super().__init__(body_boxes(arm), sphere_groups, groups, self.config.margin, self.config.barrier,
+                         {g: self.config.arm_margin for g in self.config.last_resort_groups})
+        normal = np.isin(np.asarray(sphere_groups)[self._pair_sphere], list(self.config.groups))
+        self._normal_rows = normal
+
+    def rows_in_use(self, context: StepContext):
+        return True if context.last_resort else self._normal_rows
