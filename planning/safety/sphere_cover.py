@@ -49,6 +49,16 @@ FINGER_JOINTS = ("gripper_finger_joint1", "gripper_finger_joint2")
 
 
 @dataclass(frozen=True)
+class SphereSpec:
+    name: str
+    frame: str                                 # e.g. "arm_link2", "gripper_tcp"
+    offset: tuple[float, float, float]         # in the frame, m
+    radius: float                              # m
+    group: str
+    slide: tuple[float, float, float] = (0.0, 0.0, 0.0)   # in the frame: the centre is offset + w slide
+
+
+@dataclass(frozen=True)
 class CollisionBox:
     """One URDF collision box in the frame ``frame`` (without the side prefix)."""
 
@@ -116,8 +126,6 @@ def _box_frame(link: str, joint, prefix: str):
 
 def cover_box(box: CollisionBox, splits, group: str, radius_allowance: float = 0.0) -> list:
     """The exact cover of ``box`` by ``splits`` = (n_x, n_y, n_z) cells (module docstring)."""
-    from planning.safety.spheres import SphereSpec
-
     splits = np.asarray(splits, dtype=int)
     cell = box.size / splits
     radius = 0.5 * float(np.linalg.norm(cell)) + radius_allowance

@@ -30,18 +30,10 @@ import numpy as np
 import pinocchio as pin
 
 from planning.robot_model import GRIPPER_OPEN, ArmModel
+from planning.safety.sphere_cover import (FINGER_STEP_TRAVEL, SphereSpec, choose_splits, cover_box,  # noqa: F401
+                                          urdf_collision_boxes)
 
 GROUPS = ("arm", "gripper", "fruit")
-
-
-@dataclass(frozen=True)
-class SphereSpec:
-    name: str
-    frame: str                                 # e.g. "arm_link2", "gripper_tcp"
-    offset: tuple[float, float, float]         # in the frame, m
-    radius: float                              # m
-    group: str
-    slide: tuple[float, float, float] = (0.0, 0.0, 0.0)   # in the frame: the centre is offset + w slide
 
 
 # Generated from the URDF's collision boxes (``planning.safety.sphere_cover``):
@@ -63,7 +55,6 @@ EXTRA_SPHERES = (
 def generated_sphere_table(side: str = "right", budget: int = ARM_SPHERE_BUDGET) -> tuple:
     """The sphere table covering ``side``'s URDF collision boxes (module docstring
     of ``sphere_cover``), plus ``EXTRA_SPHERES``."""
-    from planning.safety.sphere_cover import FINGER_STEP_TRAVEL, choose_splits, cover_box, urdf_collision_boxes
 
     boxes = urdf_collision_boxes(side)
     links = [b for b in boxes if not b.frame.startswith("gripper")]

@@ -10,8 +10,8 @@ def test_filter_step_benchmark_reports_timings():
 
 
 def test_sphere_scaling_grows_the_qp():
-    result = bench_sphere_scaling(counts=(8, 32), steps=40)
-    assert result["32"]["qp_rows"] > result["8"]["qp_rows"]
+    result = bench_sphere_scaling(counts=(16, 32), steps=40)
+    assert result["32"]["qp_rows"] > result["16"]["qp_rows"]
 
 
 def test_pink_comparison_runs_or_says_why_not():
