@@ -40,6 +40,7 @@ class HumanClearanceConfig:
     activation_distance: float = 0.40      # m, rows used below this distance
     points_per_sphere: int = 2
     exempt_in_release_funnel: bool = True
+    anticipate: bool = True                # inflate each human sphere by its speed x the look-ahead
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 
@@ -69,6 +70,10 @@ class SelfClearanceConfig:
     enabled: bool = True
     margin: float = 0.02
     groups: list[str] = field(default_factory=lambda: ["gripper", "fruit"])
+    # Counted only in the least-shortfall QP (constraints/self_clearance.py),
+    # with their own margin (their spheres overshoot the link boxes by 1-3 cm).
+    last_resort_groups: list[str] = field(default_factory=lambda: ["arm"])
+    arm_margin: float = 0.0
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 
@@ -125,9 +130,13 @@ class SafetyFilterConfig:
     weights: list[float] = field(default_factory=lambda: [1.0] * 6)
     regularization: float = 1.0e-3     # pull towards the previous velocity
     resync_tolerance: float = 0.2          # rad, measured vs own command state
+    yield_to_push: bool = True             # adopt the measured state when the human pushed the arm clear
+    yield_tolerance: float = 0.005         # rad of tracking error before a push is looked for
     fruit_radius: float = 0.035            # m, held-object sphere at the TCP
     max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
+    human_velocity_time_constant: float = 0.01   # s, low-pass on the differenced human velocity (0: none)
     stop_when_human_unknown: bool = False
+    least_shortfall: bool = True           # a last-resort QP (the human rows share one slack) before a safe stop
     joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
     joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)

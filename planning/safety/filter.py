@@ -16,8 +16,33 @@ Fallback: if the QP is infeasible or unsolved, it is solved once more with
 violated barriers asking only "do not get worse" (no recovery) and the
 speed-separation slack freed (diagnostics.fallback says so).
 
+Least shortfall (``least_shortfall``): if the fallback QP fails too (several barriers, each
+reachable alone, cannot be met together within the joint box), it is solved
+once more with every barrier row softened by the one slack sigma >= 0,
+
+    g_r^T v + sigma >= lo_r   (every barrier row r),   joint box hard,
+    minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + w_s sigma^2 + SHORTFALL_WEIGHT sigma
+
+which is feasible whenever the box and the hard rows are (sigma large
+enough) and, the linear weight being large (an exact penalty), meets every
+human row whenever that is possible and otherwise makes the largest
+shortfall as small as the box allows: the arm backs away from the person as
+well as it can instead of braking blindly (diagnostics.fallback = "least shortfall").  The
+reference is the previous velocity: no progress towards the policy's goal
+(rest as the reference was tried: in the closed-loop bench it let the arm
+close more contacts, 103 against 59 steps in one case).
+
+Yielding to a push (``yield_to_push``): when the human pushes the arm, the
+plant leaves the command state and the PD would drive it back into the
+person.  So when the measured q is more than ``yield_tolerance`` from the
+command state q_c, the command state is inside the human clearance
+(min_ij d_ij(q_c) < d_min, distances to the human spheres without
+anticipation) and the measured state is farther from the human
+(min d(q) > min d(q_c)), the filter re-syncs to the measured state (q, v):
+the arm gives way to the push instead of springing back (diagnostics.yielded).
+
 Safe stop: if an input is NaN/inf (or the human is unknown and
-``stop_when_human_unknown``), or the fallback QP fails too, every joint
+``stop_when_human_unknown``), or the least-shortfall QP fails too, every joint
 decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
 then holds; the gripper keeps its last command; the reason is reported.  This
 respects the position limits because the braking-distance bound held before.
@@ -50,6 +75,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planning.config import GRIPPER_MAX_WIDTH
 from planning.robot_model import ArmModel
 from planning.safety.constraints.above_palm import AbovePalm, AbovePalmConfig
 from planning.safety.constraints.base import NV, NX, SLACK, StepContext, StepState
@@ -73,6 +99,8 @@ from planning.safety.config import SafetyFilterConfig
 
 
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
+SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
+SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
 
 
 @dataclass
@@ -110,6 +138,7 @@ class SafetyDiagnostics:
     safe_stop_reason: str = ""         # "" when the QP's answer was used
     fallback: str = ""                 # set when the fallback QP was used
     resynced: bool = False
+    yielded: bool = False              # re-synced because the human pushed the arm clear
     holding: bool = False
     exempt: bool = False               # gripper/fruit exempt (release funnel)
     gripper_blocked: bool = False
@@ -184,7 +213,11 @@ class SafetyFilter:
     def _sparsity_pattern(self) -> np.ndarray:
         """Box rows: the identity; every constraint's ``column_pattern``; the slack row."""
         parts = [np.eye(NV, NX, dtype=bool)] if self.box_constraints else []
-        parts += [c.column_pattern() for c in self.row_constraints]
+        for c in self.row_constraints:
+            pattern = c.column_pattern()
+            if c.name in SOFTENED_CONSTRAINTS:
+                pattern[:, SLACK] = True            # softened only in the least-shortfall QP
+            parts.append(pattern)
         parts.append(np.eye(1, NX, SLACK, dtype=bool))
         return np.vstack(parts)
 
@@ -193,6 +226,9 @@ class SafetyFilter:
         if cfg.dt <= 0 or len(cfg.weights) != NV or min(cfg.weights) <= 0:
             raise ValueError(f"SafetyFilterConfig: dt must be > 0 and weights 6 positive numbers, "
                              f"got dt={cfg.dt}, weights={cfg.weights}")
+        if not cfg.human_velocity_time_constant >= 0:
+            raise ValueError(f"SafetyFilterConfig: human_velocity_time_constant must be >= 0, "
+                             f"got {cfg.human_velocity_time_constant}")
         for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance"):
             validate_barrier_config(getattr(cfg, name).barrier, cfg.dt, name)
 
@@ -214,11 +250,14 @@ class SafetyFilter:
         memory, resynced = self._synced(memory, arm_state, inputs.gripper_state)
         if reason:
             return self._safe_stop(memory, reason, resynced, start)
+        memory, yielded = self._yielded(memory, arm_state, human, inputs.gripper_state)
+        resynced = resynced or yielded
         memory = self._with_human_velocity(memory, human)
         output = self._solve_step(memory, arm_command, inputs, human, palm, resynced)
         if output is None:
             return self._safe_stop(memory, self._last_qp_reason, resynced, start)
         output.diagnostics.step_time = time.perf_counter() - start
+        output.diagnostics.yielded = yielded
         new_memory = FilterMemory(output.q_next, output.v, output.gripper, memory.initialized,
                                   memory.human_points, memory.human_time, memory.human_velocities)
         return output, new_memory
@@ -287,16 +326,52 @@ class SafetyFilter:
             return replace(memory, q=q_meas.copy(), v=v_meas.copy()), True
         return memory, False
 
+    def _yielded(self, memory: FilterMemory, arm_state: np.ndarray, human: HumanPoints, gripper_state):
+        """Re-sync to the measured state when the human pushed the arm clear (module docstring)."""
+        cfg = self.config
+        q_meas = arm_state[:NV]
+        if not (cfg.yield_to_push and human.valid and len(human.points)
+                and np.abs(q_meas - memory.q).max() > cfg.yield_tolerance):
+            return memory, False
+        travel = self.finger_travel(gripper_state)
+        d_cmd = self._human_clearance(memory.q, human, travel)
+        if d_cmd >= cfg.human_clearance.d_min or self._human_clearance(q_meas, human, travel) <= d_cmd:
+            return memory, False
+        return replace(memory, q=q_meas.copy(), v=arm_state[NV:].copy()), True
+
+    def _human_clearance(self, q: np.ndarray, human: HumanPoints, travel: float) -> float:
+        """Smallest surface distance between the (non-fruit) robot spheres at q and the human spheres."""
+        kin = self.spheres.evaluate(q, travel)
+        body = self._active_spheres[False]
+        diff = kin.centres[body, None, :] - human.points[None]
+        distance = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)) - kin.radii[body, None] - human.radii[None]
+        return float(distance.min())
+
     def _with_human_velocity(self, memory: FilterMemory, human: HumanPoints) -> FilterMemory:
-        """Human point velocities: given, or differenced between time stamps, capped."""
+        """Human point velocities: given, or differenced between time stamps and
+        low-pass filtered, then capped at ``max_human_speed``.
+
+        With the raw difference w_k = (p_k - p_{k-1}) / (t_k - t_{k-1}) and the
+        previous estimate u_{k-1}, the estimate is
+
+            u_k = u_{k-1} + beta (w_k - u_{k-1}),   beta = h / (tau + h),  h = t_k - t_{k-1}
+
+        (first-order low-pass with time constant tau =
+        ``human_velocity_time_constant``; tau = 0 gives the raw difference).
+        """
         if not human.valid:
             return replace(memory, human_points=None, human_velocities=None)
         if human.velocities is not None:
             vel = human.velocities
         elif memory.human_points is not None and memory.human_points.shape == human.points.shape:
-            if human.time > memory.human_time:
-                vel = (human.points - memory.human_points) / (human.time - memory.human_time)
-            elif human.time == memory.human_time:
+            h = human.time - memory.human_time
+            if h > 0:
+                vel = (human.points - memory.human_points) / h
+                previous = memory.human_velocities
+                if previous is not None and previous.shape == vel.shape:
+                    beta = h / (self.config.human_velocity_time_constant + h)
+                    vel = previous + beta * (vel - previous)
+            elif h == 0:
                 return memory                              # same measurement: keep the estimate
             else:
                 vel = np.zeros_like(human.points)
@@ -307,6 +382,12 @@ class SafetyFilter:
         return FilterMemory(memory.q, memory.v, memory.gripper, memory.initialized,
                             human.points.copy(), human.time, vel)
 
+    @staticmethod
+    def finger_travel(gripper_width: float) -> float:
+        """Travel of each finger (m): half the measured opening, within its stroke."""
+        width = float(gripper_width) if np.isfinite(gripper_width) else GRIPPER_MAX_WIDTH
+        return min(max(0.5 * width, 0.0), 0.5 * GRIPPER_MAX_WIDTH)
+
     def reference_velocity(self, q: np.ndarray, arm_command: np.ndarray) -> np.ndarray:
         cfg = self.config
         q_cmd, v_cmd, a_cmd = arm_command[:NV], arm_command[NV:2 * NV], arm_command[2 * NV:]
@@ -316,7 +397,7 @@ class SafetyFilter:
     def build_step(self, memory: FilterMemory, inputs: FilterInputs, human: HumanPoints,
                    palm: PalmState) -> tuple[StepState, StepContext]:
         cfg = self.config
-        kin = self.spheres.evaluate(memory.q)
+        kin = self.spheres.evaluate(memory.q, self.finger_travel(inputs.gripper_state))
         state = StepState(memory.q, memory.v, cfg.dt, self.arm.limits, kin, self.spheres.groups)
         delivering = bool(inputs.delivering > 0.5)
         holding = is_holding(memory.gripper, float(inputs.gripper_state), delivering, cfg.gripper_interlock)
@@ -324,7 +405,8 @@ class SafetyFilter:
         velocities = (memory.human_velocities if memory.human_velocities is not None
                       else np.zeros_like(human.points))
         context = StepContext(human, velocities, palm, delivering, holding, funnel,
-                              sphere_active=self._active_spheres[holding])
+                              sphere_active=self._active_spheres[holding],
+                              anticipate=cfg.human_clearance.anticipate)
         context.exempt = exempt_spheres(self.spheres.groups, kin.tcp_position, context,
                                         cfg.human_clearance) & context.sphere_active
         return state, context
@@ -348,6 +430,11 @@ class SafetyFilter:
             retry.solve_time += result.solve_time
             retry.iterations += result.iterations
             result, fallback = retry, "no recovery, speed slack"
+        if not result.accepted and cfg.least_shortfall:
+            last = self._least_shortfall(state, context)
+            last.solve_time += result.solve_time
+            last.iterations += result.iterations
+            result, fallback = last, "least shortfall"
         self._last_result = result
         if not result.accepted:
             self._last_qp_reason = f"qp {result.status}"
@@ -361,6 +448,20 @@ class SafetyFilter:
         diag = self._diagnostics(result, state, context, resynced, blocked)
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
+
+    def _least_shortfall(self, state: StepState, context: StepContext):
+        """The last-resort QP (module docstring): the human rows share sigma."""
+        context.recover = False
+        context.last_resort = True
+        context.cache.clear()
+        A, lo, hi = self.assemble(state, context, slack=True)
+        for c, rows in zip(self.row_constraints, self.row_slices):
+            if c.name in SOFTENED_CONSTRAINTS:
+                used = np.isfinite(lo[rows])
+                A[rows][used, SLACK] = 1.0
+        c = np.empty(NX)
+        c[:NV], c[SLACK] = -2.0 * (self.weights + self.config.regularization) * state.v_prev, SHORTFALL_WEIGHT
+        return self.qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):
         """(A, lo, hi) of the QP: one identity block with the intersected joint
