@@ -54,7 +54,7 @@ from planning.safety.filter import SafetyFilterConfig
 from planning.safety.geometry import Box
 from planning.safety.inputs import PalmState as FilterPalm
 from planning.safety.palm_funnel import ReleaseFunnel
-from planning.safety.spheres import RobotSpheres
+from planning.safety.spheres import HAND_SIZED_SPHERES, RobotSpheres
 
 GRASP_ROTATION = pin.utils.rotate("y", np.pi / 2)       # gripper +x down, fingers along y
 HANDOVER_ROTATION = pin.utils.rotate("y", np.pi / 3)    # pitched 60 deg, forward-down
@@ -88,7 +88,12 @@ class MotionPlanner:
         self.expected_palm = np.asarray(scenario.human.handover_palm_position, float)
         self.safety = getattr(scenario, "safety", None) or SafetyFilterConfig()
         self.arm = ArmModel("right")
-        self.spheres = RobotSpheres(self.arm, fruit_radius=self.safety.fruit_radius)
+        # The planner's clearance heuristic keeps the hand-sized table: with the
+        # filter's exact URDF cover the open finger pads already sit inside the
+        # chest margin at home, every joint-space approach fails its check and
+        # the plans detour (2.6 s slower).  The filter enforces the exact cover.
+        self.spheres = RobotSpheres(self.arm, HAND_SIZED_SPHERES,
+                                    fruit_radius=self.safety.fruit_radius)
         self.ik = IkSolver(self.arm, IkConfig(restarts=4, seed=scenario.random_seed))
         lim = self.arm.limits
         self.limits = ArmLimits(lim.q_min, lim.q_max, lim.v_max * self.config.velocity_scale,
