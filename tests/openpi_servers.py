@@ -2,7 +2,8 @@
 
 ``start_server(policy)`` runs ``python -m give_drake.serve_policy`` in another
 process and waits for its ``/healthz``; ``r1_lite_observation()`` is what an
-openpi client of an R1-Lite policy sends.
+openpi client of an R1-Lite policy sends; ``station_observation()`` is what the
+station's openpi backend is given (arm at ``ARM_Q``).
 
 ``ScriptedPolicy`` is served by the real PolicyServer (real websocket, real codec);
 its replies hold the observed joints (a valid R1-Lite action chunk) until the
@@ -28,6 +29,7 @@ from give_drake.common.paths import DIAGRAMS_DIR
 from give_drake.policy.openpi.server import PolicyServer
 
 HORIZON = 16
+ARM_Q = np.array([0.1, 1.0, -1.0, 0.2, 0.5, -0.3])     # right arm joints of the sample observations
 STARTUP_S = 90.0
 ACTION_DIM = 17
 
@@ -182,3 +184,15 @@ def r1_lite_observation(prompt="pick up the peach and hand it to me"):
     images = {k: np.zeros((240, 424, 3), np.uint8)
               for k in ("base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb")}
     return {"images": images, "state": state, "prompt": prompt}
+
+
+def station_observation(t=0.0, head_hw=(480, 640)):
+    """A PolicyObservation as the station's PolicySystem gives it (no GIVE extras)."""
+    from give_drake.policy.observation import PolicyObservation
+
+    state = np.zeros(14)
+    state[7:13], state[13] = ARM_Q, 0.08
+    head = np.full((*head_hw, 3), 200, np.uint8)
+    return PolicyObservation(time=t, arm_q=ARM_Q.copy(), arm_v=np.zeros(6), robot_state=state,
+                             augmented_image=head, wrist_image=np.full((240, 320, 3), 50, np.uint8),
+                             instruction="hand me the peach")

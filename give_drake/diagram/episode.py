@@ -181,7 +181,7 @@ def run_episode(scenario, out_dir: Path | None, live_meshcat: bool = False,
     wall_start = time.perf_counter()
     with interrupt_flag(catch_interrupt) as interrupted:
         advance(simulator, scenario.duration, interrupted, progress,
-                finished=_handover_end(give, simulator, scenario.end_after_handover_s))
+                finished=handover_end(give, simulator, scenario.end_after_handover_s))
     wall = time.perf_counter() - wall_start
     context = simulator.get_context()
     sim_time = context.get_time()
@@ -261,7 +261,7 @@ def advance(simulator, duration: float, stop: threading.Event, progress: bool,
             bar.refresh()
 
 
-def _handover_end(give, simulator, linger_s: float):
+def handover_end(give, simulator, linger_s: float):
     """``finished()`` for ``advance``: true ``linger_s`` after the monitor saw the
     handover complete (never with a negative ``linger_s`` or no monitor)."""
     if linger_s < 0 or give.monitor is None:

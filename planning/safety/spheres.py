@@ -73,7 +73,9 @@ def generated_sphere_table(side: str = "right", budget: int = ARM_SPHERE_BUDGET)
 ARM_SPHERES = generated_sphere_table()
 
 # The hand-sized table used before issue 12 (under-covers the URDF boxes by up
-# to 7 cm: ``sphere_cover.coverage_gaps``); kept for comparisons.
+# to 7 cm: ``sphere_cover.coverage_gaps``): the filter enforces ARM_SPHERES; the
+# expert's planner keeps this one for its clearance heuristic (with the exact
+# cover the open pads sit inside the chest margin at home and plans detour).
 HAND_SIZED_SPHERES = (
     SphereSpec("upper_arm_1", "arm_link2", (-0.06, -0.03, 0.0), 0.055, "arm"),
     SphereSpec("upper_arm_2", "arm_link2", (-0.15, -0.03, 0.0), 0.055, "arm"),

@@ -16,7 +16,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from give_drake.diagram.builder import MakeGiveDiagram
-from give_drake.diagram.episode import _handover_end, advance
+from give_drake.diagram.episode import handover_end, advance
 from give_drake.policy.expert import ExpertBackend, ExpertStage, HANDOVER_ROTATION
 from give_drake.station.human_actor import PalmState
 from give_drake.common.paths import DIAGRAMS_DIR
@@ -189,7 +189,7 @@ def test_expert_episode_reaches_handover_within_joint_limits(scenario, arm):
     simulator.Initialize()
     # As run_episode does: the episode ends 1 s after the handover completed.
     advance(simulator, scenario.duration, threading.Event(), False,
-            finished=_handover_end(give, simulator, scenario.end_after_handover_s))
+            finished=handover_end(give, simulator, scenario.end_after_handover_s))
     results = give.monitor.results(context)
     assert results["stages"] == {"identify": True, "grasp": True, "react": True, "handover": True}, results
     handover = results["events"]["handover_time"]

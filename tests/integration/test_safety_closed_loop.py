@@ -47,24 +47,25 @@ def test_filter_keeps_hostile_policies_off_the_hand(reports, k):
     assert r["filter_active_steps"].get("human_clearance", 0) > 0
 
 
+def run_with_filter(rig, case, **filter_args):
+    """``case`` with another filter (``rig.use_filter`` arguments), then the default back."""
+    rig.use_filter(**filter_args)
+    try:
+        return rig.run(case)
+    finally:
+        rig.use_filter()
+
+
 def test_checker_catches_a_filter_with_its_human_rows_off(rig):
     config = dc.replace(rig._scenario.safety)
     config.human_clearance = dc.replace(config.human_clearance, enabled=False)
     config.speed_separation = dc.replace(config.speed_separation, enabled=False)
-    rig.use_filter(config)
-    try:
-        r = rig.run(CASES[0])
-    finally:
-        rig.use_filter()
+    r = run_with_filter(rig, CASES[0], config=config)
     assert r["violations"]["human_contact_approaching"] > 0
     assert r["min_human_distance"] < 0.0
 
 
 def test_checker_catches_a_wrong_sphere_table(rig):
-    rig.use_filter(spheres=misplaced_spheres())
-    try:
-        r = rig.run(CASES[0])
-    finally:
-        rig.use_filter()
+    r = run_with_filter(rig, CASES[0], spheres=misplaced_spheres())
     assert r["violations"]["human_contact_approaching"] > 0
     assert r["min_human_distance"] < 0.0

@@ -12,6 +12,7 @@ from give_drake.training.hand_data import StationRenderer, render_heldout
 from give_drake.perception.hand_gesture_system import (HandGestureSystem, PerceptionConfig,
                                             head_camera_parameters)
 from give_drake.common.hand_types import HandObservation
+from extras import require_extra
 from give_drake.common.paths import REPO_ROOT
 from give_drake.scenario import ScenarioError
 
@@ -218,7 +219,7 @@ def test_the_accuracy_check_can_fail(heldout):
 # --- mediapipe ---------------------------------------------------------------------------
 
 def test_mediapipe_finds_21_keypoints_on_the_open_palm(renderer, actor):
-    pytest.importorskip("mediapipe")
+    require_extra("mediapipe")          # installed by make (--no-deps): a failure in CI when missing
     rgb, _ = pose(renderer, actor, "handover")
     uv_true, _ = renderer.keypoints()
     system = make(renderer, backend="mediapipe")

@@ -1,7 +1,6 @@
 """The openpi backend without a simulation: its request schedule, reconnection after a
 server restart, and its settings (scenario section, one-line errors)."""
 
-import numpy as np
 import pytest
 
 from give_drake.policy.openpi.backend import OpenpiBackend
@@ -9,19 +8,7 @@ from give_drake.policy.openpi.config import OpenpiConfig
 from give_drake.policy.openpi.connection import PolicyServerError
 from give_drake.policy.openpi.server import PolicyServer
 from give_drake.policy.config import PolicyConfig
-from give_drake.policy.observation import PolicyObservation
-from openpi_servers import ScriptedPolicy, ScriptedServer
-
-Q = np.array([0.1, 1.0, -1.0, 0.2, 0.5, -0.3])
-
-
-def observation(t=0.0, head_hw=(480, 640)):
-    state = np.zeros(14)
-    state[7:13], state[13] = Q, 0.08
-    head = np.full((*head_hw, 3), 200, np.uint8)
-    return PolicyObservation(time=t, arm_q=Q.copy(), arm_v=np.zeros(6), robot_state=state,
-                             augmented_image=head, wrist_image=np.full((240, 320, 3), 50, np.uint8),
-                             instruction="hand me the peach")
+from openpi_servers import ScriptedPolicy, ScriptedServer, station_observation as observation
 
 
 def test_requests_follow_steps_per_chunk():

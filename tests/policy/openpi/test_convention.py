@@ -8,21 +8,11 @@ from give_drake.policy.openpi.config import OpenpiConfig
 from give_drake.policy.openpi.convention import (MalformedActions, actions_from_chunk,
                                                  chunk_from_actions, letterbox,
                                                  openpi_observation, policy_observation)
-from give_drake.policy.observation import PolicyObservation
+from openpi_servers import ARM_Q as Q, station_observation as observation
 from planning.ik import IkSolver
 from planning.robot_model import ArmModel
 
 ARM = ArmModel("right")
-Q = np.array([0.1, 1.0, -1.0, 0.2, 0.5, -0.3])
-
-
-def observation(t=0.0, head_hw=(480, 640)):
-    state = np.zeros(14)
-    state[7:13], state[13] = Q, 0.08
-    head = np.full((*head_hw, 3), 200, np.uint8)
-    return PolicyObservation(time=t, arm_q=Q.copy(), arm_v=np.zeros(6), robot_state=state,
-                             augmented_image=head, wrist_image=np.full((240, 320, 3), 50, np.uint8),
-                             instruction="hand me the peach")
 
 
 def joint_actions(rows=16, q=Q, gripper=0.06):

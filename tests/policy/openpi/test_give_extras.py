@@ -17,9 +17,8 @@ from give_drake.policy.openpi.connection import PolicyServerError
 from give_drake.policy.openpi.convention import openpi_observation, policy_observation
 from give_drake.policy.openpi.give_extras import (KEYS, MalformedExtras, scenario_mismatch,
                                                   shared_scenario, wants_extras)
-from openpi_servers import ScriptedServer, r1_lite_observation
+from openpi_servers import ARM_Q as Q, ScriptedServer, r1_lite_observation
 
-Q = np.array([0.1, 1.0, -1.0, 0.2, 0.5, -0.3])
 GIVE_FIELDS = ("head_rgb", "head_depth", "head_camera_pose", "ray_end_px", "ray_hit_W")
 
 
