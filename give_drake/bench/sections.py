@@ -213,6 +213,7 @@ SECTIONS = {
     "openpi": "give_drake.bench.openpi:run_all",
     "safety_closed_loop": "give_drake.bench.safety_closed_loop:run_all",
     "reach": "give_drake.bench.reach:run_all",
+    "reach_handover": "give_drake.bench.reach:run_handover",
     "flow": "give_drake.bench.flow:run_all",
     "grounding": "give_drake.bench.grounding:run_all",
 }

@@ -75,7 +75,7 @@ def check_semantics(s: Scenario) -> None:
                                 f"'{p.location}' (known: {', '.join(s.locations)})")
         x, y = s.object_xy(p)
         (cx, cy), (sx, sy) = s.table.center_xy, s.table.size_xy
-        margin = 0.03
+        margin = 0.03 - 1e-9     # a point computed on the margin line is on the table
         if not (abs(x - cx) <= sx / 2 - margin and abs(y - cy) <= sy / 2 - margin):
             raise ScenarioError(f"field 'objects[{i}]': {p.name} at ({x:.3f}, {y:.3f}) "
                                 "is outside the table")
