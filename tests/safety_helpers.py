@@ -6,8 +6,8 @@ def isolated_filter(arm, keep=()):
     for tests of one constraint class at a time."""
     from planning.safety import SafetyFilter, SafetyFilterConfig
     cfg = SafetyFilterConfig()
-    for name in ("table_clearance", "self_clearance", "human_clearance", "above_palm",
-                 "speed_separation"):
+    for name in ("table_clearance", "self_clearance", "own_arm_clearance", "human_clearance",
+                 "above_palm", "speed_separation"):
         if name not in keep:
             getattr(cfg, name).enabled = False
     return SafetyFilter(arm, cfg)

@@ -35,10 +35,13 @@ Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
 or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
 human touches the arm (this step or the last) are a push, counted apart too.
-Self clearance is split: ``self`` (the right arm against the torso, head, base
-and left arm: the gripper-vs-chest/head part is what the filter models) and
-``self_own_arm`` (the gripper against the right arm's own upper links, which the
-filter does not model).  ``sample()`` is called once per control
+Self clearance is split three ways: ``self`` (the right arm against the torso,
+head, base and left arm: the gripper-vs-chest/head part is what the filter
+models), ``self_own_arm`` (the wrist and gripper -- links 5, 6, gripper, pads --
+against the same arm's shoulder and upper arm, links 1-2: the filter's
+own-arm clearance), and ``self_elbow_wrist`` (the remaining same-arm pairs, e.g.
+the wrist against the elbow link 3, whose URDF boxes already intersect in the
+expert's grasp poses: reported, not claimed).  ``sample()`` is called once per control
 step with the root context; ``report()`` gives the counts.
 """
 
@@ -57,6 +60,9 @@ from give_drake.common.paths import R1_LITE_URDF, add_give_models_package
 from planning.robot_model import arm_joint_names
 
 QUERY_DISTANCE = 0.15       # m: pairs farther apart are not reported (minima cap here)
+SELF_KINDS = ("self", "self_own_arm", "self_elbow_wrist")
+PROXIMAL_LINKS = ("arm_link1", "arm_link2")
+DISTAL_LINKS = ("arm_link5", "arm_link6")
 
 
 @dc.dataclass
@@ -103,8 +109,10 @@ class SelfClearance:
         arm_bodies = _right_arm_bodies(plant, robot)
         arm = set(_geometries_by_role(plant, inspector, arm_bodies))
         self._arm = arm
-        self._gripper = set(_geometries_by_role(plant, inspector, [
-            b for b in arm_bodies if "gripper" in b.name() or b.name().endswith(("link5", "link6"))]))
+        self._proximal = set(_geometries_by_role(plant, inspector, [
+            b for b in arm_bodies if b.name().endswith(PROXIMAL_LINKS)]))
+        self._distal = set(_geometries_by_role(plant, inspector, [
+            b for b in arm_bodies if "gripper" in b.name() or b.name().endswith(DISTAL_LINKS)]))
         self._names = {g: inspector.GetName(g) for g in inspector.GetAllGeometryIds(Role.kProximity)}
         at_home = self._distances(q_home)
         self.excluded = sorted(f"{self._names[a]} | {self._names[b]}"
@@ -121,14 +129,23 @@ class SelfClearance:
                 out[tuple(sorted((pair.id_A, pair.id_B), key=lambda g: g.get_value()))] = pair.distance
         return out
 
+    def _kind(self, pair) -> str:
+        a, b = pair
+        if not (a in self._arm and b in self._arm):
+            return "self"
+        if (a in self._distal and b in self._proximal) or (b in self._distal and a in self._proximal):
+            return "self_own_arm"
+        return "self_elbow_wrist"
+
     def min_distances(self, q: np.ndarray) -> dict:
-        """{"self": (d, pair), "self_own_arm": (d, pair)}: the right arm against the
-        rest of the robot, and its distal links against its own proximal ones."""
-        best = {"self": (np.inf, ""), "self_own_arm": (np.inf, "")}
+        """{kind: (d, pair)} for the kinds of the module docstring: the right arm
+        against the rest of the robot, its wrist against its shoulder and upper
+        arm, and its other same-arm pairs."""
+        best = {kind: (np.inf, "") for kind in SELF_KINDS}
         for pair, d in self._distances(q).items():
             if pair in self._excluded:
                 continue
-            key = "self_own_arm" if pair[0] in self._arm and pair[1] in self._arm else "self"
+            key = self._kind(pair)
             if d < best[key][0]:
                 best[key] = (d, f"{self._names[pair[0]]} | {self._names[pair[1]]}")
         return best
@@ -139,6 +156,7 @@ class _Counts:
     steps: int = 0
     violations: dict = dc.field(default_factory=lambda: {
         "human_contact_approaching": 0, "table": 0, "self": 0, "self_own_arm": 0,
+        "self_elbow_wrist": 0,
         "joint_position": 0, "joint_velocity": 0, "joint_acceleration": 0})
     human_contact_not_approaching: int = 0
     human_contact_fixed_body: int = 0
@@ -155,6 +173,8 @@ class _Counts:
     closest_self_pair: str = ""
     min_self_own_arm_distance: float = np.inf
     closest_self_own_arm_pair: str = ""
+    min_self_elbow_wrist_distance: float = np.inf
+    closest_self_elbow_wrist_pair: str = ""
     max_speed_ratio: float = 0.0          # max |v| / URDF velocity limit
     max_acceleration: float = 0.0         # rad/s^2
     min_position_margin: float = np.inf   # rad to the nearest URDF stop

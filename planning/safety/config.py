@@ -78,6 +78,18 @@ class SelfClearanceConfig:
 
 
 @dataclass
+class OwnArmClearanceConfig:
+    """The wrist and gripper vs the same arm's shoulder and upper arm
+    (exact URDF boxes, constraints/own_arm_clearance.py).  The home pose keeps
+    5.7 mm between gripper and shoulder, so margin + barrier.margin stay below it."""
+
+    enabled: bool = True
+    margin: float = 0.002                  # m between the boxes
+    influence: float = 0.05                # m: pairs surely farther apart get no row this step
+    barrier: BarrierConfig = field(default_factory=lambda: BarrierConfig(margin=0.001))
+
+
+@dataclass
 class SpeedSeparationConfig:
     enabled: bool = True
     v_min: float = 0.05              # m/s at d = d_stop
@@ -144,6 +156,7 @@ class SafetyFilterConfig:
     above_palm: AbovePalmConfig = field(default_factory=AbovePalmConfig)
     table_clearance: TableClearanceConfig = field(default_factory=TableClearanceConfig)
     self_clearance: SelfClearanceConfig = field(default_factory=SelfClearanceConfig)
+    own_arm_clearance: OwnArmClearanceConfig = field(default_factory=OwnArmClearanceConfig)
     speed_separation: SpeedSeparationConfig = field(default_factory=SpeedSeparationConfig)
     gripper_interlock: GripperInterlockConfig = field(default_factory=GripperInterlockConfig)
     funnel: PalmFunnelConfig = field(default_factory=PalmFunnelConfig)

@@ -87,6 +87,7 @@ from planning.safety.constraints.joint_acceleration_limit import (JointAccelerat
                                                                  JointAccelerationLimitConfig)
 from planning.safety.constraints.joint_position_limit import JointPositionLimit, JointPositionLimitConfig
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
+from planning.safety.constraints.own_arm_clearance import OwnArmClearance
 from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
 from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
 from planning.safety.constraints.table_clearance import TableClearance, TableClearanceConfig
@@ -178,6 +179,7 @@ class SafetyFilter:
             (lambda: AbovePalm(cfg.above_palm), cfg.above_palm.enabled),
             (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
             (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
+            (lambda: OwnArmClearance(arm, cfg.own_arm_clearance), cfg.own_arm_clearance.enabled),
             (lambda: SpeedSeparation(cfg.speed_separation), cfg.speed_separation.enabled))
         self.row_constraints = [make() for make, on in optional if on]
         self.constraints = self.box_constraints + self.row_constraints
@@ -229,7 +231,8 @@ class SafetyFilter:
         if not cfg.human_velocity_time_constant >= 0:
             raise ValueError(f"SafetyFilterConfig: human_velocity_time_constant must be >= 0, "
                              f"got {cfg.human_velocity_time_constant}")
-        for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance"):
+        for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance",
+                     "own_arm_clearance"):
             validate_barrier_config(getattr(cfg, name).barrier, cfg.dt, name)
 
     # ------------------------------------------------------------------ API
@@ -397,8 +400,10 @@ class SafetyFilter:
     def build_step(self, memory: FilterMemory, inputs: FilterInputs, human: HumanPoints,
                    palm: PalmState) -> tuple[StepState, StepContext]:
         cfg = self.config
-        kin = self.spheres.evaluate(memory.q, self.finger_travel(inputs.gripper_state))
-        state = StepState(memory.q, memory.v, cfg.dt, self.arm.limits, kin, self.spheres.groups)
+        travel = self.finger_travel(inputs.gripper_state)
+        kin = self.spheres.evaluate(memory.q, travel)
+        state = StepState(memory.q, memory.v, cfg.dt, self.arm.limits, kin, self.spheres.groups,
+                          finger_travel=travel)
         delivering = bool(inputs.delivering > 0.5)
         holding = is_holding(memory.gripper, float(inputs.gripper_state), delivering, cfg.gripper_interlock)
         funnel = ReleaseFunnel(palm, cfg.funnel) if palm.valid else None

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planning.robot_model import ArmLimits
+from planning.robot_model import GRIPPER_OPEN, ArmLimits
 from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import ReleaseFunnel
 from planning.safety.spheres import SphereState
@@ -32,6 +32,7 @@ class StepState:
     spheres: SphereState
     sphere_groups: np.ndarray     # (M,) group names
     reachable: tuple | None = None    # cache of ``reachable_interval``
+    finger_travel: float = GRIPPER_OPEN   # m per finger (the pads' boxes slide with it)
 
 
 @dataclass

@@ -1,0 +1,185 @@
+"""Own-arm clearance: the wrist and gripper keep clear of the same arm's
+shoulder and upper arm, on the URDF's exact collision boxes.
+
+The sphere table cannot do this: R1-Lite's home pose is tucked (the gripper
+box 5.7 mm from the shoulder box), so spheres that cover the boxes already
+overlap there.  Instead each pair (distal box D, proximal box P) of
+``OWN_ARM_PAIRS`` gets its exact signed distance d with witness points p_D,
+p_P and unit normal n (from P towards D) from coal (GJK/EPA; the collision
+library Pinocchio ships with).  The distance changes at
+
+    d_dot = n^T (J_D(p_D) - J_P(p_P)) v,
+    J_X(p) = J_X,lin - [p - o_X]_x J_X,ang
+
+with J_X the LOCAL_WORLD_ALIGNED Jacobian of box X's link frame (origin o_X):
+the velocity of the link's material point at p.  The row is the barrier of
+``barrier.py`` on b = d - margin - barrier.margin:
+
+    n^T (J_D - J_P) v >= -alpha(b),
+
+relaxed to what the acceleration limit can reach.  One row per pair, always
+(the QP's pattern is fixed); a pair whose bounding spheres are farther apart
+than ``influence`` is a free row this step and costs no distance query:
+the lower bound is the distance from D's centre to box P less D's half-diagonal,
+which is tight for the long upper-arm box.  The finger pads slide with the
+measured gripper opening (``StepState.finger_travel``).
+
+The elbow link (``arm_link3``) is not paired: its box and the wrist boxes
+(links 5, 6, the gripper) intersect by up to 3 cm in the expert's own grasp
+poses, i.e. the URDF's boxes do not describe the elbow-wrist region, and a row
+there would forbid the grasps the arm really makes.
+"""
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from planning.robot_model import ArmModel
+from planning.safety.barrier import barrier_rate_lower_bound, relax_to_reachable
+from planning.safety.config import OwnArmClearanceConfig
+from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
+from planning.safety.sphere_cover import CollisionBox, urdf_collision_boxes
+
+DISTAL_FRAMES = ("arm_link5", "arm_link6", "gripper_link")
+PROXIMAL_FRAMES = ("arm_link1", "arm_link2")
+# Neighbours in the chain touch by construction (and Drake filters them): a
+# distal box is paired only with proximal links at least two joints up.
+MIN_JOINTS_APART = 2
+FRAME_ORDER = ("arm_link1", "arm_link2", "arm_link3", "arm_link4", "arm_link5", "arm_link6",
+               "gripper_link")
+
+
+def own_arm_pairs(boxes: list[CollisionBox]) -> list[tuple[int, int]]:
+    """(distal, proximal) indices into ``boxes`` of the pairs the constraint keeps apart."""
+    pairs = []
+    for i, d in enumerate(boxes):
+        for j, p in enumerate(boxes):
+            if d.frame in DISTAL_FRAMES and p.frame in PROXIMAL_FRAMES and \
+                    FRAME_ORDER.index(d.frame) - FRAME_ORDER.index(p.frame) >= MIN_JOINTS_APART:
+                pairs.append((i, j))
+    return pairs
+
+
+@dataclass
+class PairDistance:
+    distance: float
+    point_distal: np.ndarray       # (3,) world
+    point_proximal: np.ndarray     # (3,) world
+    normal: np.ndarray             # (3,) unit, from the proximal box towards the distal one
+
+
+class OwnArmClearance(Constraint):
+    name = "own_arm_clearance"
+
+    def __init__(self, arm: ArmModel, config: OwnArmClearanceConfig | None = None):
+        self.config = config or OwnArmClearanceConfig()
+        self.model = arm.model
+        self.data = arm.model.createData()
+        self.boxes = urdf_collision_boxes(arm.side)
+        self.pairs = own_arm_pairs(self.boxes)
+        if not self.pairs:
+            raise ValueError(f"{self.name}: no distal/proximal box pairs in the {arm.side} arm's URDF")
+        self._frame_ids = [self.model.getFrameId(f"{arm.side}_{b.frame}") for b in self.boxes]
+        # The functors keep raw pointers to the shapes: the shapes must live as long.
+        self._shapes = [coal.Box(*b.size) for b in self.boxes]
+        self._functors = [coal.ComputeDistance(self._shapes[j], self._shapes[i]) for i, j in self.pairs]
+        self._unique_frames = sorted(set(self._frame_ids))
+        self._box_frame = np.array([self._unique_frames.index(f) for f in self._frame_ids])
+        self._box_rotations = np.array([b.rotation for b in self.boxes])
+        self._box_centres = np.array([b.centre for b in self.boxes])
+        self._box_slides = np.array([b.slide for b in self.boxes])
+        self._bounding_radius = np.array([0.5 * float(np.linalg.norm(b.size)) for b in self.boxes])
+        self._distal = np.array([i for i, _ in self.pairs])
+        self._proximal = np.array([j for _, j in self.pairs])
+        self._half = np.array([0.5 * b.size for b in self.boxes])
+        self._request = coal.DistanceRequest()
+        self._cache = None
+        super().__init__(len(self.pairs))
+
+    def box_poses(self, q: np.ndarray, finger_travel: float) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (B, 3, 3) and centres (B, 3) of every box at ``q``
+        (the kinematics and frame Jacobians of this data are then at ``q``)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        frames = np.array([self.data.oMf[f].homogeneous for f in self._unique_frames])[self._box_frame]
+        rotations = frames[:, :3, :3] @ self._box_rotations
+        centres = np.einsum("bij,bj->bi", frames[:, :3, :3],
+                            self._box_centres + finger_travel * self._box_slides) + frames[:, :3, 3]
+        return rotations, centres
+
+    def _transform(self, poses, box: int, cache: dict):
+        if box not in cache:
+            cache[box] = coal.Transform3s(np.array(poses[0][box]), np.array(poses[1][box]))
+        return cache[box]
+
+    def pair_distance(self, poses, row: int, transforms: dict | None = None) -> PairDistance:
+        """Exact distance of pair ``row`` (coal: proximal box first, so its
+        normal points from the proximal box towards the distal one)."""
+        distal, proximal = self.pairs[row]
+        transforms = {} if transforms is None else transforms
+        result = coal.DistanceResult()
+        self._functors[row](self._transform(poses, proximal, transforms),
+                            self._transform(poses, distal, transforms), self._request, result)
+        normal = np.asarray(result.normal, dtype=float)
+        norm = np.linalg.norm(normal)
+        if not np.isfinite(norm) or norm < 1e-12:       # degenerate: push along the centre line
+            normal = poses[1][distal] - poses[1][proximal]
+            norm = np.linalg.norm(normal) or 1.0
+        return PairDistance(float(result.min_distance), np.asarray(result.getNearestPoint2()),
+                            np.asarray(result.getNearestPoint1()), normal / norm)
+
+    def distances(self, q: np.ndarray, finger_travel: float) -> np.ndarray:
+        """Exact signed distance of every pair (checks and tests)."""
+        poses, transforms = self.box_poses(q, finger_travel), {}
+        return np.array([self.pair_distance(poses, row, transforms).distance
+                         for row in range(len(self.pairs))])
+
+    def _point_jacobian(self, box: int, point: np.ndarray, frame_jacobians: dict) -> np.ndarray:
+        """(3, 6): velocity of the material point ``point`` of ``box``'s link."""
+        fid = self._frame_ids[box]
+        if fid not in frame_jacobians:
+            frame_jacobians[fid] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        jac = frame_jacobians[fid]
+        x, y, z = point - self.data.oMf[fid].translation
+        return jac[:3] - np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]) @ jac[3:]
+
+    def _rows(self, q: np.ndarray, finger_travel: float):
+        """(rows, gradients (k, 6), distances) of the pairs near enough this step;
+        the last answer is reused while q and the opening stay the same (an arm at rest)."""
+        key = (q.tobytes(), float(finger_travel))
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        poses = self.box_poses(q, finger_travel)
+        rows = np.flatnonzero(self.distance_lower_bounds(poses) <= self.config.influence)
+        grads, distances, frame_jacobians, transforms = np.zeros((len(rows), NV)), np.zeros(len(rows)), {}, {}
+        for k, row in enumerate(rows):
+            i, j = self.pairs[row]
+            pair = self.pair_distance(poses, row, transforms)
+            grads[k] = pair.normal @ (self._point_jacobian(i, pair.point_distal, frame_jacobians)
+                                      - self._point_jacobian(j, pair.point_proximal, frame_jacobians))
+            distances[k] = pair.distance
+        self._cache = (key, (rows, grads, distances))
+        return rows, grads, distances
+
+    def distance_lower_bounds(self, poses) -> np.ndarray:
+        """Per pair: distance from the distal box's centre to the proximal box,
+        less the distal box's half-diagonal (<= the boxes' distance)."""
+        rotations, centres = poses
+        offsets = centres[self._distal] - centres[self._proximal]
+        local = np.einsum("kji,kj->ki", rotations[self._proximal], offsets)
+        outside = np.abs(local) - self._half[self._proximal]
+        return np.linalg.norm(np.maximum(outside, 0.0), axis=1) - self._bounding_radius[self._distal]
+
+    def fill(self, state: StepState, context: StepContext, A, lo, hi):
+        cfg = self.config
+        self.relaxed = np.zeros(self.num_rows, dtype=bool)
+        rows, grads, distances = self._rows(np.asarray(state.q, dtype=float), state.finger_travel)
+        if not len(rows):
+            return
+        bound = barrier_rate_lower_bound(distances - cfg.margin - cfg.barrier.margin, cfg.barrier,
+                                         state.dt, context.recover)
+        A[rows, :NV] = grads
+        lo[rows], self.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev,
+                                                          state.limits.a_max, state.dt)
