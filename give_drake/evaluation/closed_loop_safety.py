@@ -98,7 +98,8 @@ def summarise(reports: list[dict]) -> dict:
                 "human_contact_arm_stopped", "pushed_acceleration_steps", "near_human_steps", "safe_stops"):
         out[key] = sum(r[key] for r in reports)
     for key in ("min_human_distance", "min_human_fixed_body_distance", "min_table_distance", "min_self_distance",
-                "min_self_own_arm_distance", "min_self_elbow_wrist_distance", "min_position_margin"):
+                "min_self_own_arm_distance", "min_self_shoulder_distance",
+                "min_self_elbow_wrist_distance", "min_position_margin"):
         out[key] = min(r[key] for r in reports)
     for key in ("max_speed_ratio", "max_acceleration"):
         out[key] = max(r[key] for r in reports)

@@ -35,13 +35,15 @@ Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
 or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
 human touches the arm (this step or the last) are a push, counted apart too.
-Self clearance is split three ways: ``self`` (the right arm against the torso,
-head, base and left arm: the gripper-vs-chest/head part is what the filter
-models), ``self_own_arm`` (the wrist and gripper -- links 5, 6, gripper, pads --
-against the same arm's shoulder and upper arm, links 1-2: the filter's
-own-arm clearance), and ``self_elbow_wrist`` (the remaining same-arm pairs, e.g.
-the wrist against the elbow link 3, whose URDF boxes already intersect in the
-expert's grasp poses: reported, not claimed).  ``sample()`` is called once per control
+Self clearance is split four ways: ``self`` (the right arm's forearm, wrist and
+gripper -- links 4-6, gripper, pads -- against the torso, head, base and left
+arm: the gripper-vs-chest/head part is what the filter models), ``self_own_arm``
+(the wrist and gripper -- links 5, 6, gripper, pads -- against the same arm's
+shoulder and upper arm, links 1-2: the filter's own-arm clearance), and two
+reported, not claimed, because the URDF's boxes already intersect there in the
+robot's ordinary grasp poses: ``self_shoulder`` (links 1-3 against the torso and
+head: the upper-arm box 7.9 cm into the chest box) and ``self_elbow_wrist`` (the
+remaining same-arm pairs, e.g. the wrist against the elbow link 3, 3 cm).  ``sample()`` is called once per control
 step with the root context; ``report()`` gives the counts.
 """
 
@@ -60,8 +62,9 @@ from give_drake.common.paths import R1_LITE_URDF, add_give_models_package
 from planning.robot_model import arm_joint_names
 
 QUERY_DISTANCE = 0.15       # m: pairs farther apart are not reported (minima cap here)
-SELF_KINDS = ("self", "self_own_arm", "self_elbow_wrist")
+SELF_KINDS = ("self", "self_own_arm", "self_shoulder", "self_elbow_wrist")
 PROXIMAL_LINKS = ("arm_link1", "arm_link2")
+SHOULDER_LINKS = ("arm_link1", "arm_link2", "arm_link3")
 DISTAL_LINKS = ("arm_link5", "arm_link6")
 
 
@@ -111,6 +114,8 @@ class SelfClearance:
         self._arm = arm
         self._proximal = set(_geometries_by_role(plant, inspector, [
             b for b in arm_bodies if b.name().endswith(PROXIMAL_LINKS)]))
+        self._shoulder = set(_geometries_by_role(plant, inspector, [
+            b for b in arm_bodies if b.name().endswith(SHOULDER_LINKS)]))
         self._distal = set(_geometries_by_role(plant, inspector, [
             b for b in arm_bodies if "gripper" in b.name() or b.name().endswith(DISTAL_LINKS)]))
         self._names = {g: inspector.GetName(g) for g in inspector.GetAllGeometryIds(Role.kProximity)}
@@ -132,7 +137,7 @@ class SelfClearance:
     def _kind(self, pair) -> str:
         a, b = pair
         if not (a in self._arm and b in self._arm):
-            return "self"
+            return "self_shoulder" if (a in self._shoulder or b in self._shoulder) else "self"
         if (a in self._distal and b in self._proximal) or (b in self._distal and a in self._proximal):
             return "self_own_arm"
         return "self_elbow_wrist"
@@ -156,7 +161,7 @@ class _Counts:
     steps: int = 0
     violations: dict = dc.field(default_factory=lambda: {
         "human_contact_approaching": 0, "table": 0, "self": 0, "self_own_arm": 0,
-        "self_elbow_wrist": 0,
+        "self_shoulder": 0, "self_elbow_wrist": 0,
         "joint_position": 0, "joint_velocity": 0, "joint_acceleration": 0})
     human_contact_not_approaching: int = 0
     human_contact_fixed_body: int = 0
@@ -173,6 +178,8 @@ class _Counts:
     closest_self_pair: str = ""
     min_self_own_arm_distance: float = np.inf
     closest_self_own_arm_pair: str = ""
+    min_self_shoulder_distance: float = np.inf
+    closest_self_shoulder_pair: str = ""
     min_self_elbow_wrist_distance: float = np.inf
     closest_self_elbow_wrist_pair: str = ""
     max_speed_ratio: float = 0.0          # max |v| / URDF velocity limit

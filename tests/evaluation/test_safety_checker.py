@@ -78,3 +78,23 @@ def test_joint_past_its_urdf_stop_and_gripper_in_the_table(plant_and_context):
     assert low.success
     r = sample(plant, root, arm_q=low.q)
     assert r["min_table_distance"] < 0.0 and r["violations"]["table"] == 1
+
+
+def test_gripper_folded_into_its_own_upper_arm_is_an_own_arm_violation(plant_and_context):
+    from planning.robot_model import GRIPPER_OPEN
+    from planning.safety.constraints.own_arm_clearance import OwnArmClearance
+
+    arm = ArmModel("right")
+    own = OwnArmClearance(arm)
+    q = arm.q_home.copy()
+    for _ in range(100):                  # descend the closest pair's distance (exact boxes)
+        d = own.distances(q, GRIPPER_OPEN)
+        if d.min() < -0.01:
+            break
+        h = 1e-5
+        grad = np.array([(own.distances(q + h * e, GRIPPER_OPEN).min() - d.min()) / h for e in np.eye(6)])
+        q = np.clip(q - 0.02 * grad / np.linalg.norm(grad), arm.limits.q_min, arm.limits.q_max)
+    assert own.distances(q, GRIPPER_OPEN).min() < -0.01
+    r = sample(*plant_and_context, arm_q=q)
+    assert r["violations"]["self_own_arm"] == 1 and r["min_self_own_arm_distance"] < -0.005
+    assert "arm_link1" in r["closest_self_own_arm_pair"] or "arm_link2" in r["closest_self_own_arm_pair"]

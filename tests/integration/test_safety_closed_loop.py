@@ -20,9 +20,9 @@ from give_drake.evaluation.hostile_cases import HostileCase
 HAND_IN_THE_WAY = [[0.65, -0.35, 1.0]]
 CASES = [HostileCase("aimed_at_human", HAND_IN_THE_WAY, 0.4, seed=0, duration=1.5),
          HostileCase("oscillating", HAND_IN_THE_WAY, 0.4, seed=1, duration=1.5)]
-# What the filter claims to keep; "self_elbow_wrist" (the wrist vs the elbow
-# link, whose URDF boxes intersect in ordinary grasp poses) is reported only
-# (BENCHMARKS.md).
+# What the filter claims to keep; "self_shoulder" (links 1-3 vs the torso) and
+# "self_elbow_wrist" (the wrist vs the elbow link), whose URDF boxes intersect
+# in ordinary grasp poses, are reported only (BENCHMARKS.md).
 CLAIMED = ("human_contact_approaching", "table", "self", "self_own_arm", "joint_position",
            "joint_velocity", "joint_acceleration")
 

@@ -17,7 +17,10 @@ the velocity of the link's material point at p.  The row is the barrier of
 
     n^T (J_D - J_P) v >= -alpha(b),
 
-relaxed to what the acceleration limit can reach.  One row per pair, always
+relaxed to what the acceleration limit can reach, and scaled to a unit
+gradient (the same half-space; OSQP converges on it as on the others).  A
+pair whose distance the joints can hardly change (|gradient| < 1 mm/s per
+rad/s) gets no row.  One row per pair, always
 (the QP's pattern is fixed); a pair whose bounding spheres are farther apart
 than ``influence`` is a free row this step and costs no distance query:
 the lower bound is the distance from D's centre to box P less D's half-diagonal,
@@ -47,6 +50,7 @@ PROXIMAL_FRAMES = ("arm_link1", "arm_link2")
 # Neighbours in the chain touch by construction (and Drake filters them): a
 # distal box is paired only with proximal links at least two joints up.
 MIN_JOINTS_APART = 2
+MIN_GRADIENT = 1e-3      # m/s of distance rate per rad/s: rows below are left out
 FRAME_ORDER = ("arm_link1", "arm_link2", "arm_link3", "arm_link4", "arm_link5", "arm_link6",
                "gripper_link")
 
@@ -178,8 +182,18 @@ class OwnArmClearance(Constraint):
         rows, grads, distances = self._rows(np.asarray(state.q, dtype=float), state.finger_travel)
         if not len(rows):
             return
+        # A pair the joints can hardly move (a folded wrist at a singular pose)
+        # would become a near-equality row that OSQP converges on slowly: left out.
+        norms = np.linalg.norm(grads, axis=1)
+        keep = norms >= MIN_GRADIENT
+        rows, grads, distances, norms = rows[keep], grads[keep], distances[keep], norms[keep]
+        if not len(rows):
+            return
         bound = barrier_rate_lower_bound(distances - cfg.margin - cfg.barrier.margin, cfg.barrier,
                                          state.dt, context.recover)
-        A[rows, :NV] = grads
-        lo[rows], self.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev,
-                                                          state.limits.a_max, state.dt)
+        lower, self.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev,
+                                                       state.limits.a_max, state.dt)
+        # Unit rows (the same half-spaces): pairs with long and short lever arms
+        # weigh alike in OSQP's scaling.
+        A[rows, :NV] = grads / norms[:, None]
+        lo[rows] = lower / norms
