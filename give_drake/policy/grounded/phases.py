@@ -2,11 +2,17 @@
 
 With a SIP backend, the instruction the policy receives changes when a SIP
 reply arrives (after the query's latency).  A new instruction starts the
-phase its gesture description names: the text after ``Gesture:`` (what
-``compose_instruction`` appends) mentioning a palm and no pointing is the
-open-palm phase, one mentioning pointing the pointing phase.  An instruction
-without a ``Gesture:`` part counts by order: the first new one is the
-pointing phase, the second the open-palm phase.
+phase its text names (``instruction_phase``): the gesture description (after
+``Gesture:``, what ``compose_instruction`` appends) is searched for pointing
+cues (pointing, an index finger extended towards something, indicating) and
+open-hand cues (a palm, an open / outstretched / upturned hand, held out, ready
+to receive), negated mentions ("no longer pointing") dropped; the task text
+(after ``Task:``) adds pick cues (pick up, grasp, fetch) and delivery cues
+(place, release, hand over, give).  Gesture cues count twice; the larger
+score names the phase, a tie (or no cue) none -- VLMs word the same gesture in
+many ways, so no single keyword decides.  An instruction without a
+``Gesture:`` part counts by order: the first new one is the pointing phase,
+the second the open-palm phase.
 
 With the SIP backend ``none`` there is no instruction: a phase starts when
 the hand gesture stream has shown its gesture (``pointing``, ``open_palm``)
@@ -24,18 +30,48 @@ and ``handover`` latch True.
 
 from __future__ import annotations
 
+import re
+
 POINTING, OPEN_PALM = "pointing", "open_palm"
+
+POINTING_CUES = (r"\bpoint", r"\bindicat", r"\bindex finger\b[^.]*\b(?:toward|towards|at|extended|outstretched)\b",
+                 r"\b(?:extended|outstretched) index finger\b", r"\bsingle (?:extended )?finger\b")
+OPEN_HAND_CUES = (r"\bpalms?\b", r"\bopen hand\b", r"\bhand (?:is |held |now )?(?:open|opened|flat)\b",
+                  r"\b(?:flat|outstretched|upturned|cupped|opened) hand\b", r"\b(?:hold(?:s|ing)?|held) out\b",
+                  r"\bready to (?:receive|take|accept|catch)\b", r"\breceiv", r"\bfingers (?:are )?(?:spread|together|open)\b",
+                  r"\ball (?:five )?fingers (?:are )?(?:extended|open|spread)\b")
+PICK_CUES = (r"\bpick", r"\bgrasp", r"\bgrab", r"\bfetch", r"\bretrieve", r"\bapproach the target\b")
+DELIVERY_CUES = (r"\bplace", r"\brelease", r"\bput\b", r"\bhand (?:it |the target object )?over\b",
+                 r"\bdeliver", r"\bgive\b", r"\bdrop", r"\bhandover\b")
+# "no longer pointing", "stopped pointing", "not pointing", "after pointing at ..."
+NEGATED = re.compile(r"\b(?:no longer|not|never|stopped|stops|ceased|finished|after|instead of|"
+                     r"rather than|isn't|is not|was)\s+(?:\w+\s+){0,2}?(?:point\w*|indicat\w*)")
+
+
+def _count(patterns, text: str) -> int:
+    return sum(len(re.findall(p, text)) for p in patterns)
+
+
+def phase_scores(gesture_text: str, task_text: str = "") -> tuple[int, int]:
+    """(pointing score, open-palm score) of a gesture description and task text."""
+    gesture = NEGATED.sub(" ", gesture_text.lower())
+    task = NEGATED.sub(" ", task_text.lower())
+    pointing = 2 * _count(POINTING_CUES, gesture) + _count(PICK_CUES, task)
+    open_palm = 2 * _count(OPEN_HAND_CUES, gesture) + _count(DELIVERY_CUES, task)
+    return pointing, open_palm
 
 
 def instruction_phase(text: str, arrivals_before: int) -> str | None:
     """The phase a newly arrived instruction starts (``pointing``,
-    ``open_palm`` or None: another gesture's)."""
+    ``open_palm`` or None: another gesture's, or undecided)."""
     if "Gesture:" not in text:
         return (POINTING, OPEN_PALM)[arrivals_before] if arrivals_before < 2 else None
-    gesture = text.split("Gesture:", 1)[1].split("Task:", 1)[0].lower()
-    if "point" in gesture:
+    rest = text.split("Gesture:", 1)[1]
+    gesture, _, task = rest.partition("Task:")
+    pointing, open_palm = phase_scores(gesture, task)
+    if pointing > open_palm:
         return POINTING
-    if "palm" in gesture:
+    if open_palm > pointing:
         return OPEN_PALM
     return None
 

@@ -68,3 +68,50 @@ def test_the_open_palm_held_after_the_pick_shows_the_palm_before_its_instruction
     assert tracker.palm_shown and not tracker.handover
     tracker.update(20.0, "open_palm", PALM)
     assert tracker.handover
+
+
+def reply_instruction(gesture_text, task_text="Do the task."):
+    return compose_instruction(BASE, SemanticTuple(gesture_text, task_text))
+
+
+POINTING_WORDINGS = [
+    ("The person extends their index finger toward the target object on the left.",
+     "Grasp the target object."),
+    ("A single finger is directed at the target object in the middle of the table.", ""),
+    ("The human indicates the target object with an outstretched index finger.",
+     "Move to the target object and pick it up."),
+    ("Pointing gesture: index finger extended, other fingers curled.", "Pick up the target object."),
+]
+OPEN_PALM_WORDINGS = [
+    ("The human's hand is open and facing upward, as if waiting to receive something.",
+     "Bring the held target object over the hand and release it."),
+    ("The person has stopped pointing and now holds out an open hand.", "Hand it over."),
+    ("The person holds out their hand, palm up.", "Place the target object on the hand."),
+    ("An outstretched hand with all fingers extended, no longer pointing.",
+     "Deliver the target object to the human."),
+    ("The human is no longer pointing; the hand is flat and turned up.", "Give the target object."),
+]
+OTHER_WORDINGS = [
+    ("The human hand shows no instructing gesture.",
+     "Wait and keep the current state until the human gives a clear gesture."),
+    ("The hand is resting on the table edge.", "Keep still."),
+]
+
+
+def test_varied_vlm_wordings_name_the_phase():
+    for gesture, task in POINTING_WORDINGS:
+        assert instruction_phase(reply_instruction(gesture, task), 0) == "pointing", gesture
+    for gesture, task in OPEN_PALM_WORDINGS:
+        assert instruction_phase(reply_instruction(gesture, task), 1) == "open_palm", gesture
+    for gesture, task in OTHER_WORDINGS:
+        assert instruction_phase(reply_instruction(gesture, task), 0) is None, gesture
+
+
+def test_the_rules_backend_replies_name_their_phases():
+    from give_drake.prompt.sip_backends import RulesBackend, SipRequest
+    from give_drake.prompt.sip_parser import parse_reply, semantic_tuple
+    backend = RulesBackend()
+    for gesture, phase in (("pointing", "pointing"), ("open_palm", "open_palm"), ("other", None)):
+        request = SipRequest(gesture=gesture, ray_endpoint_px=(500.0, 300.0))
+        text = compose_instruction(BASE, semantic_tuple(parse_reply(backend.query(request))))
+        assert instruction_phase(text, 0) == phase, gesture
