@@ -53,6 +53,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="override a scenario field in every trial, e.g. --set vgp.mode=none "
                              "(repeatable; checked like the YAML; the trial's own target, location, "
                              "participant and policy still win)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing: write results.json and the report from the episodes "
+                             "already in --out (a partial or interrupted sweep)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-cameras", action="store_true",
                         help="render nothing (no perception or prompting): for the privileged "
@@ -95,8 +98,10 @@ def main(argv=None) -> int:
         for job in jobs:
             job.trial["cameras"] = not args.no_cameras
         baseline = baseline_rate(args.baseline)
+        if args.report_only and not (out_dir / "episodes").is_dir():
+            raise EvaluateError(f"--report-only: {out_dir} has no episodes/ folder")
         outcome = run_sweep(suite, jobs, out_dir, args.workers, args.executor, args.ray_address,
-                            baseline, progress=not args.no_progress)
+                            baseline, progress=not args.no_progress, run_missing=not args.report_only)
     except EvaluateError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -107,7 +112,8 @@ def main(argv=None) -> int:
     records, run = outcome["records"], outcome["run"]
     handover = report.stage_rates(records)["handover"]
     print(f"{len(records)} episodes ({run['episodes_resumed']} resumed, {run['episodes_run']} run, "
-          f"{run['episodes_failed']} failed); Handover {handover.cell()}")
+          f"{run['episodes_failed']} failed, {run['episodes_missing']} missing); "
+          f"Handover {handover.cell()}")
     print(f"results written to {out_dir}")
     return 1 if outcome["errors"] else 0
 

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-from give_drake.common.paths import DIAGRAMS_DIR
 from give_drake.common.records import new_run_dir, write_json_atomic
 from give_drake.evaluation import report
 from give_drake.evaluation.executors import run_local, run_ray
@@ -59,14 +58,19 @@ def baseline_rate(baseline_dir: Path | None) -> float | None:
 
 def run_sweep(suite: Suite, jobs: list[Job], out_dir: Path, workers: int = 1,
               executor: str = "local", ray_address: str | None = None,
-              baseline: float | None = None, progress: bool = True) -> dict:
-    """Run the missing episodes, then write results.json and the report."""
+              baseline: float | None = None, progress: bool = True,
+              run_missing: bool = True) -> dict:
+    """Run the missing episodes, then write results.json and the report.
+    ``run_missing=False``: run nothing; the results and report hold the episodes
+    already in ``out_dir`` (an interrupted or partial sweep) and
+    ``run["episodes_missing"]`` counts the others."""
     from tqdm import tqdm
 
     episodes_dir = out_dir / "episodes"
     episodes_dir.mkdir(parents=True, exist_ok=True)
     done = load_done(episodes_dir, jobs)
-    todo = [j for j in jobs if j.key not in done]
+    missing = [j for j in jobs if j.key not in done]
+    todo = missing if run_missing else []
     errors: dict[str, str] = {}
     start = time.perf_counter()
     results = (run_ray(todo, workers, ray_address) if executor == "ray" and todo
@@ -84,8 +88,9 @@ def run_sweep(suite: Suite, jobs: list[Job], out_dir: Path, workers: int = 1,
     wall = time.perf_counter() - start
     ran = [done[j.key] for j in todo if j.key in done]
     run_stats = {
-        "executor": executor, "workers": workers, "episodes_run": len(ran),
-        "episodes_resumed": len(jobs) - len(todo), "episodes_failed": len(errors),
+        "executor": executor if run_missing else "report-only", "workers": workers,
+        "episodes_run": len(ran), "episodes_resumed": len(jobs) - len(missing),
+        "episodes_failed": len(errors), "episodes_missing": 0 if run_missing else len(missing),
         "wall_s": wall,
         "episodes_per_hour": 3600.0 * len(ran) / wall if ran and wall > 0 else None,
         "serial_episodes_per_hour_estimate": (
@@ -93,7 +98,8 @@ def run_sweep(suite: Suite, jobs: list[Job], out_dir: Path, workers: int = 1,
         "baseline_episodes_per_hour_per_worker": baseline,
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    records = [done.get(j.key) or _error_record(j, errors.get(j.key, "not run")) for j in jobs]
+    records = [done.get(j.key) or _error_record(j, errors.get(j.key, "not run")) for j in jobs
+               if run_missing or j.key in done]
     records.sort(key=lambda r: r["trial_key"])
     meta = _results_meta(suite, out_dir, run_stats)
     write_json_atomic(out_dir / "results.json", {"meta": meta, "episodes": records})

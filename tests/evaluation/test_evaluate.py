@@ -83,6 +83,25 @@ def test_interrupted_sweep_resumes_from_written_episodes(sweep_dir, tmp_path):
     assert (run["episodes_resumed"], run["episodes_run"]) == (1, 1)
 
 
+def test_report_only_summarises_a_partial_sweep_without_running(sweep_dir, tmp_path, capsys):
+    done = results(sweep_dir)[0]
+    (tmp_path / "episodes").mkdir()
+    (tmp_path / "episodes" / f"{done['trial_key']}.json").write_text(json.dumps(done))
+    assert evaluate.main(SHORT + ["--report-only", "--out", str(tmp_path)]) == 0
+    assert [r["trial_key"] for r in results(tmp_path)] == [done["trial_key"]]
+    run = json.loads((tmp_path / "results.json").read_text())["meta"]["runs"][-1]
+    assert (run["executor"], run["episodes_run"], run["episodes_missing"]) == ("report-only", 0, 1)
+    assert "| expert | Setting 1 |" in (tmp_path / "report.md").read_text()
+    assert "1 missing" in capsys.readouterr().out
+    assert len(list((tmp_path / "episodes").iterdir())) == 1          # nothing was run
+
+
+def test_report_only_needs_a_sweep_folder(tmp_path, capsys):
+    assert evaluate.main(SHORT + ["--report-only", "--out", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--report-only" in err
+
+
 def test_resume_with_other_duration_is_refused(sweep_dir, capsys):
     before = (sweep_dir / "results.json").read_text()
     code = evaluate.main(["--trials", "2", "--duration", "3", "--out", str(sweep_dir)])
