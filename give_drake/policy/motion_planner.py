@@ -41,7 +41,7 @@ import pinocchio as pin
 
 from give_drake.policy.config import ExpertConfig, PolicyConfig
 from planning.action_chunk import GRIPPER_MAX_WIDTH, ActionChunk
-from planning.expert_plans import (ClearanceModel, Timeline, cartesian_path, densify, ik_path,
+from planning.expert_plans import (ClearanceModel, PlanError, Timeline, cartesian_path, densify, ik_path,
                                    lifted_path, retime_with_tcp_speed, sampled_positions)
 from planning.ik import IkConfig, IkSolver, solve_grasp
 from planning.robot_model import ArmLimits, ArmModel
@@ -75,6 +75,10 @@ class PlanningView:
     arm_q: np.ndarray
     object_poses: dict
     palm: object = None
+
+
+# Lower lifts tried, in order, when the full lift is out of reach (m).
+LIFT_HEIGHTS = (0.10, 0.06)
 
 
 class MotionPlanner:
@@ -170,33 +174,80 @@ class MotionPlanner:
         pre = grasp + [0, 0, c.pregrasp_height]
         p0 = self.arm.tcp_pose(q0)
         timeline = Timeline(obs.time, q0, GRIPPER_MAX_WIDTH, arm=self.arm)
-        # The Cartesian detour: out in front first, then across (going straight
-        # across from the home pose sweeps the gripper past the chest).
-        forward = np.array([max(pre[0], p0.translation[0]), p0.translation[1], p0.translation[2]])
-        approach = (cartesian_path(p0.translation, p0.rotation, forward, rotation)
-                    + lifted_path(forward, rotation, pre, rotation, pre[2]))
-        self._add_free_move(timeline, ik_path(self.ik, approach, q0), obs, "approach")
+        self._add_free_move(timeline, self._approach_path(p0, pre, rotation, q0), obs, "approach")
         descend = lifted_path(pre, rotation, grasp, rotation, pre[2])
         timeline.add_motion(ik_path(self.ik, descend, timeline.final_q), self.limits, "descend",
                             tcp_speed=c.grasp_tcp_speed)
         timeline.add_hold(c.close_duration, "close", gripper_to=0.0)
-        lift = lifted_path(grasp, rotation, grasp + [0, 0, c.lift_height], rotation,
-                           grasp[2])
-        timeline.add_motion(ik_path(self.ik, lift, timeline.final_q), self.limits, "lift",
-                            tcp_speed=c.grasp_tcp_speed)
+        lifted, lift_q = self._lift_path(grasp, rotation, timeline.final_q)
+        timeline.add_motion(lift_q, self.limits, "lift", tcp_speed=c.grasp_tcp_speed)
         # Wait for the palm risen to the transit height over the expected palm,
         # already turned for the release: clear of the hand coming to the
         # handover pose (a fruit lifted at a near location would sit under its
         # fingers), and never closer to it (moving toward the handover before
         # the palm is shown is a premature move).
-        lifted = grasp + [0, 0, c.lift_height]
         self._delivery_rotation = self._release_rotation(timeline.final_q, lifted)
         staging = self._staging_position(lifted, self._delivery_rotation, timeline.final_q, obs)
-        stage = lifted_path(lifted, rotation, staging, self._delivery_rotation,
-                            staging[2], turn_while_rising=True)
-        self._add_free_move(timeline, ik_path(self.ik, stage, timeline.final_q), obs, "stage",
-                            holding=True)
+        self._add_free_move(timeline, self._stage_path(lifted, rotation, staging, timeline.final_q),
+                            obs, "stage", holding=True)
         return timeline
+
+    def _approach_path(self, p0, pre: np.ndarray, rotation: np.ndarray, q0: np.ndarray) -> np.ndarray:
+        """Joint path of the Cartesian detour to the pre-grasp: out in front
+        first, then across (going straight across from the home pose sweeps the
+        gripper past the chest).  Across at the home height first; where the
+        grasp's orientation is out of reach up there (targets near the robot's
+        centre line put joint 4 at its limit), down to the pre-grasp height in
+        front, then across; last, the pre-grasp alone (a joint-space move)."""
+        start = p0.translation
+        forward = np.array([max(pre[0], start[0]), start[1], start[2]])
+        low = np.array([forward[0], forward[1], pre[2]])
+        options = (
+            lambda: cartesian_path(start, p0.rotation, forward, rotation)
+            + lifted_path(forward, rotation, pre, rotation, pre[2]),
+            lambda: cartesian_path(start, p0.rotation, forward, rotation)
+            + cartesian_path(forward, rotation, low, rotation)
+            + cartesian_path(low, rotation, pre, rotation),
+            lambda: [(pre, rotation)],
+        )
+        return self._first_reachable(options, q0)
+
+    def _first_reachable(self, options, q: np.ndarray) -> np.ndarray:
+        """Joint path of the first pose list in ``options`` (callables) that IK
+        follows from ``q``; the first option's PlanError when none does."""
+        error = None
+        for poses in options:
+            try:
+                return ik_path(self.ik, poses(), q)
+            except PlanError as e:
+                error = error or e
+        raise error
+
+    def _stage_path(self, lifted, rotation, staging, q) -> np.ndarray:
+        """Lifted fruit to the staging point, turning for the release while it
+        rises; else turning on the way across (near the chest the turned
+        gripper is out of reach at the lift point); else the staging pose alone,
+        turned or, failing that, not turned (the delivery then turns it on the
+        way to the palm: it starts from the gripper's rotation)."""
+        turned = self._delivery_rotation
+        return self._first_reachable((
+            lambda: lifted_path(lifted, rotation, staging, turned, staging[2], turn_while_rising=True),
+            lambda: lifted_path(lifted, rotation, staging, turned, staging[2]),
+            lambda: [(staging, turned)],
+            lambda: lifted_path(lifted, rotation, staging, rotation, staging[2])), q)
+
+    def _lift_path(self, grasp: np.ndarray, rotation: np.ndarray, q: np.ndarray):
+        """(lifted point, joint path): straight up by ``lift_height``, or by
+        less where the grasp's orientation is out of reach that high (a fruit
+        close to the robot's chest), but never below ``LIFT_HEIGHTS``' last."""
+        error = None
+        for height in [self.config.lift_height] + [h for h in LIFT_HEIGHTS if h < self.config.lift_height]:
+            lifted = grasp + [0, 0, height]
+            try:
+                return lifted, ik_path(self.ik, lifted_path(grasp, rotation, lifted, rotation, grasp[2]), q)
+            except PlanError as e:
+                error = error or e
+        raise error
 
     def _grasp_rotation(self, grasp: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
         """The top-down grasp turned about the vertical to a yaw IK reaches
