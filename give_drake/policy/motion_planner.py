@@ -210,15 +210,15 @@ class MotionPlanner:
             + cartesian_path(low, rotation, pre, rotation),
             lambda: [(pre, rotation)],
         )
-        return self._first_reachable(options, q0)
+        return self._first_reachable(options, q0)[1]
 
-    def _first_reachable(self, options, q: np.ndarray) -> np.ndarray:
-        """Joint path of the first pose list in ``options`` (callables) that IK
-        follows from ``q``; the first option's PlanError when none does."""
+    def _first_reachable(self, options, q: np.ndarray) -> tuple[int, np.ndarray]:
+        """(index, joint path) of the first pose list in ``options`` (callables)
+        that IK follows from ``q``; the first option's PlanError when none does."""
         error = None
-        for poses in options:
+        for index, poses in enumerate(options):
             try:
-                return ik_path(self.ik, poses(), q)
+                return index, ik_path(self.ik, poses(), q)
             except PlanError as e:
                 error = error or e
         raise error
@@ -234,20 +234,17 @@ class MotionPlanner:
             lambda: lifted_path(lifted, rotation, staging, turned, staging[2], turn_while_rising=True),
             lambda: lifted_path(lifted, rotation, staging, turned, staging[2]),
             lambda: [(staging, turned)],
-            lambda: lifted_path(lifted, rotation, staging, rotation, staging[2])), q)
+            lambda: lifted_path(lifted, rotation, staging, rotation, staging[2])), q)[1]
 
     def _lift_path(self, grasp: np.ndarray, rotation: np.ndarray, q: np.ndarray):
         """(lifted point, joint path): straight up by ``lift_height``, or by
         less where the grasp's orientation is out of reach that high (a fruit
         close to the robot's chest), but never below ``LIFT_HEIGHTS``' last."""
-        error = None
-        for height in [self.config.lift_height] + [h for h in LIFT_HEIGHTS if h < self.config.lift_height]:
-            lifted = grasp + [0, 0, height]
-            try:
-                return lifted, ik_path(self.ik, lifted_path(grasp, rotation, lifted, rotation, grasp[2]), q)
-            except PlanError as e:
-                error = error or e
-        raise error
+        heights = [self.config.lift_height] + [h for h in LIFT_HEIGHTS if h < self.config.lift_height]
+        points = [grasp + [0, 0, h] for h in heights]
+        index, path = self._first_reachable(
+            [lambda p=p: lifted_path(grasp, rotation, p, rotation, grasp[2]) for p in points], q)
+        return points[index], path
 
     def _grasp_rotation(self, grasp: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
         """The top-down grasp turned about the vertical to a yaw IK reaches

@@ -81,7 +81,7 @@ class SelfClearanceConfig:
 class OwnArmClearanceConfig:
     """The wrist and gripper vs the same arm's shoulder and upper arm
     (exact URDF boxes, constraints/own_arm_clearance.py).  The home pose keeps
-    5.7 mm between gripper and shoulder, so margin + barrier.margin stay below it."""
+    6.2 mm between gripper and shoulder, so margin + barrier.margin stay below it."""
 
     enabled: bool = True
     margin: float = 0.002                  # m between the boxes

@@ -2,9 +2,9 @@
 shoulder and upper arm, on the URDF's exact collision boxes.
 
 The sphere table cannot do this: R1-Lite's home pose is tucked (the gripper
-box 5.7 mm from the shoulder box), so spheres that cover the boxes already
+box 6.2 mm from the shoulder box), so spheres that cover the boxes already
 overlap there.  Instead each pair (distal box D, proximal box P) of
-``OWN_ARM_PAIRS`` gets its exact signed distance d with witness points p_D,
+``own_arm_pairs`` gets its exact signed distance d with witness points p_D,
 p_P and unit normal n (from P towards D) from coal (GJK/EPA; the collision
 library Pinocchio ships with).  The distance changes at
 
@@ -20,11 +20,10 @@ the velocity of the link's material point at p.  The row is the barrier of
 relaxed to what the acceleration limit can reach, and scaled to a unit
 gradient (the same half-space; OSQP converges on it as on the others).  A
 pair whose distance the joints can hardly change (|gradient| < 1 mm/s per
-rad/s) gets no row.  One row per pair, always
-(the QP's pattern is fixed); a pair whose bounding spheres are farther apart
-than ``influence`` is a free row this step and costs no distance query:
-the lower bound is the distance from D's centre to box P less D's half-diagonal,
-which is tight for the long upper-arm box.  The finger pads slide with the
+rad/s) gets no row.  One row per pair, always (the QP's pattern is fixed); a
+pair surely farther apart than ``influence`` is a free row this step and costs
+no distance query.  "Surely": a lower bound on the distance, from D's centre to
+box P less D's half-diagonal (tight for the long upper-arm box).  The finger pads slide with the
 measured gripper opening (``StepState.finger_travel``).
 
 The elbow link (``arm_link3``) is not paired: its box and the wrist boxes
@@ -45,25 +44,16 @@ from planning.safety.config import OwnArmClearanceConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
 from planning.safety.sphere_cover import CollisionBox, urdf_collision_boxes
 
+# Box frames: the pads are expressed in the gripper frame (``urdf_collision_boxes``).
 DISTAL_FRAMES = ("arm_link5", "arm_link6", "gripper_link")
 PROXIMAL_FRAMES = ("arm_link1", "arm_link2")
-# Neighbours in the chain touch by construction (and Drake filters them): a
-# distal box is paired only with proximal links at least two joints up.
-MIN_JOINTS_APART = 2
 MIN_GRADIENT = 1e-3      # m/s of distance rate per rad/s: rows below are left out
-FRAME_ORDER = ("arm_link1", "arm_link2", "arm_link3", "arm_link4", "arm_link5", "arm_link6",
-               "gripper_link")
 
 
 def own_arm_pairs(boxes: list[CollisionBox]) -> list[tuple[int, int]]:
-    """(distal, proximal) indices into ``boxes`` of the pairs the constraint keeps apart."""
-    pairs = []
-    for i, d in enumerate(boxes):
-        for j, p in enumerate(boxes):
-            if d.frame in DISTAL_FRAMES and p.frame in PROXIMAL_FRAMES and \
-                    FRAME_ORDER.index(d.frame) - FRAME_ORDER.index(p.frame) >= MIN_JOINTS_APART:
-                pairs.append((i, j))
-    return pairs
+    """(distal, proximal) indices into ``boxes``: every distal box with every proximal one."""
+    return [(i, j) for i, d in enumerate(boxes) if d.frame in DISTAL_FRAMES
+            for j, p in enumerate(boxes) if p.frame in PROXIMAL_FRAMES]
 
 
 @dataclass
