@@ -218,22 +218,25 @@ def yawed(rotation: np.ndarray, yaw: float) -> np.ndarray:
 
 
 def solve_grasp(ik: IkSolver, position: np.ndarray, rotation: np.ndarray, q_start: np.ndarray,
-                yaws=GRASP_YAWS) -> tuple[IkResult, np.ndarray]:
+                yaws=GRASP_YAWS, accept=None) -> tuple[IkResult, np.ndarray]:
     """IK for a grasp at ``position`` with the yaw about the vertical free.
 
     Tries R(psi) = Rz(psi) ``rotation`` for psi in ``yaws`` (nearest the nominal
-    first) and returns ``(result, R(psi))`` for the first psi that succeeds
-    (the nominal grasp when it does); when none does, the attempt with the
-    smallest weighted pose error."""
-    best = None
+    first) and returns ``(result, R(psi))`` for the first psi that succeeds and
+    that ``accept(result, R(psi))`` admits (any success when ``accept`` is None;
+    the nominal grasp when it does); when ``accept`` admits none, the first
+    success; when none succeeds, the attempt with the smallest weighted pose error."""
+    best, first_success = None, None
     for yaw in yaws:
         R = yawed(rotation, yaw)
         result = ik.solve(position, R, q_start)
         if result.success:
-            return result, R
-        if best is None or _weighted(result, ik._w) < _weighted(best[0], ik._w):
+            if accept is None or accept(result, R):
+                return result, R
+            first_success = first_success or (result, R)
+        elif best is None or _weighted(result, ik._w) < _weighted(best[0], ik._w):
             best = (result, R)
-    return best
+    return first_success or best
 
 
 def grasp_reachability(ik: IkSolver, position: np.ndarray, rotation: np.ndarray,
@@ -245,3 +248,17 @@ def grasp_reachability(ik: IkSolver, position: np.ndarray, rotation: np.ndarray,
     p = np.round(np.asarray(position, dtype=float), 3).tolist()
     return (f"no IK grasp at {p} with any yaw about the vertical (best: position error "
             f"{result.position_error:.4f} m, rotation error {result.rotation_error:.4f} rad)")
+
+
+def tilted_away(rotation: np.ndarray, angle: float, away_xy) -> np.ndarray:
+    """R' = R_a(angle) R: the tool tipped by ``angle`` about the horizontal axis
+    a = z x u, u the unit horizontal direction ``away_xy``, so that what pointed
+    up (the top of a downward grasp) leans towards u: R_a(angle) z = cos(angle) z
+    + sin(angle) u.  Returns ``rotation`` unchanged for a zero angle or a zero
+    direction."""
+    u = np.array([away_xy[0], away_xy[1], 0.0], dtype=float)
+    norm = np.linalg.norm(u)
+    if angle == 0.0 or norm < 1e-9:
+        return np.asarray(rotation, dtype=float)
+    axis = np.cross([0.0, 0.0, 1.0], u / norm)
+    return pin.AngleAxis(angle, axis).matrix() @ np.asarray(rotation, dtype=float)

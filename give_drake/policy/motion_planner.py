@@ -43,7 +43,7 @@ from give_drake.policy.config import ExpertConfig, PolicyConfig
 from planning.action_chunk import GRIPPER_MAX_WIDTH, ActionChunk
 from planning.expert_plans import (ClearanceModel, PlanError, Timeline, cartesian_path, densify, ik_path,
                                    lifted_path, retime_with_tcp_speed, sampled_positions)
-from planning.ik import IkConfig, IkSolver, solve_grasp
+from planning.ik import IkConfig, IkSolver, solve_grasp, tilted_away
 from planning.robot_model import ArmLimits, ArmModel
 from planning.safety.constraints.above_palm import above_palm_value
 from planning.safety.constraints.self_clearance import body_boxes
@@ -54,7 +54,7 @@ from planning.safety.filter import SafetyFilterConfig
 from planning.safety.geometry import Box
 from planning.safety.inputs import PalmState as FilterPalm
 from planning.safety.palm_funnel import ReleaseFunnel
-from planning.safety.spheres import HAND_SIZED_SPHERES, RobotSpheres
+from planning.safety.spheres import ARM_SPHERES, HAND_SIZED_SPHERES, RobotSpheres
 
 GRASP_ROTATION = pin.utils.rotate("y", np.pi / 2)       # gripper +x down, fingers along y
 HANDOVER_ROTATION = pin.utils.rotate("y", np.pi / 3)    # pitched 60 deg, forward-down
@@ -79,6 +79,18 @@ class PlanningView:
 
 # Lower lifts tried, in order, when the full lift is out of reach (m).
 LIFT_HEIGHTS = (0.10, 0.06)
+# Tilts of the grasp (the gripper's top leaning away from the torso), tried in
+# turn where the upright gripper would sit inside the safety filter's chest
+# clearance over the pre-grasp, the grasp or the lift (a fruit in front of the
+# chest): there the filter holds the arm back and the episode stalls.
+GRASP_TILTS = tuple(np.deg2rad((0.0, 10.0, 20.0, 30.0)))
+# Beyond the filter's chest clearance (margin + barrier margin) the planner's
+# poses keep this much more: at the barrier itself the filter slows the arm.
+BODY_SLACK = 0.005
+# How much farther out in front of the pre-grasp the last approach detour
+# crosses (m): crossing in front of the chest at the pre-grasp's own depth
+# grazes the filter's chest clearance for targets next to the chest.
+APPROACH_OUT = 0.12
 
 
 class MotionPlanner:
@@ -98,7 +110,20 @@ class MotionPlanner:
         # the plans detour (2.6 s slower).  The filter enforces the exact cover.
         self.spheres = RobotSpheres(self.arm, HAND_SIZED_SPHERES,
                                     fruit_radius=self.safety.fruit_radius)
+        # Where the filter will hold the gripper back: its exact cover against
+        # the chest and head, for the poses a plan must be able to reach.
+        self._filter_body = ClearanceModel(self.arm, RobotSpheres(
+            self.arm, ARM_SPHERES, fruit_radius=self.safety.fruit_radius))
+        for i, box in enumerate(body_boxes(self.arm)):
+            self._filter_body.add_box(f"body{i}", box, self.safety.self_clearance.groups)
+        sc = self.safety.self_clearance
+        self._body_required = sc.margin + sc.barrier.margin + BODY_SLACK
+        self._torso_xy = body_boxes(self.arm)[0].centre[:2]
         self.ik = IkSolver(self.arm, IkConfig(restarts=4, seed=scenario.random_seed))
+        # A second solver for the poses a grasp is only checked at: its random
+        # restarts leave the plans' own IK stream (and so their joint branches)
+        # as they were wherever the check admits the first grasp tried.
+        self._probe_ik = IkSolver(self.arm, IkConfig(restarts=4, seed=scenario.random_seed))
         lim = self.arm.limits
         self.limits = ArmLimits(lim.q_min, lim.q_max, lim.v_max * self.config.velocity_scale,
                                 lim.a_max * self.config.acceleration_scale, lim.j_max)
@@ -187,8 +212,9 @@ class MotionPlanner:
         # fingers), and never closer to it (moving toward the handover before
         # the palm is shown is a premature move).
         self._delivery_rotation = self._release_rotation(timeline.final_q, lifted)
-        staging = self._staging_position(lifted, self._delivery_rotation, timeline.final_q, obs)
-        self._add_free_move(timeline, self._stage_path(lifted, rotation, staging, timeline.final_q),
+        staging, staged_rotation = self._staging_pose(lifted, rotation, timeline.final_q, obs)
+        self._add_free_move(timeline, self._stage_path(lifted, rotation, staging, staged_rotation,
+                                                       timeline.final_q),
                             obs, "stage", holding=True)
         return timeline
 
@@ -198,38 +224,56 @@ class MotionPlanner:
         gripper past the chest).  Across at the home height first; where the
         grasp's orientation is out of reach up there (targets near the robot's
         centre line put joint 4 at its limit), down to the pre-grasp height in
-        front, then across; last, the pre-grasp alone (a joint-space move)."""
+        front, then across; then the same crossing ``APPROACH_OUT`` farther out
+        and back in (for a target next to the chest the nearer crossings graze
+        the filter's chest clearance); last, the pre-grasp alone (a joint-space
+        move).  The first that IK follows and that keeps the chest clearance,
+        else the first that IK follows."""
         start = p0.translation
         forward = np.array([max(pre[0], start[0]), start[1], start[2]])
         low = np.array([forward[0], forward[1], pre[2]])
+        out = np.array([forward[0] + APPROACH_OUT, forward[1], pre[2]])
         options = (
             lambda: cartesian_path(start, p0.rotation, forward, rotation)
             + lifted_path(forward, rotation, pre, rotation, pre[2]),
             lambda: cartesian_path(start, p0.rotation, forward, rotation)
             + cartesian_path(forward, rotation, low, rotation)
             + cartesian_path(low, rotation, pre, rotation),
+            lambda: cartesian_path(start, p0.rotation, out, rotation)
+            + cartesian_path(out, rotation, out + [0, pre[1] - out[1], 0], rotation)
+            + cartesian_path(out + [0, pre[1] - out[1], 0], rotation, pre, rotation),
             lambda: [(pre, rotation)],
         )
-        return self._first_reachable(options, q0)[1]
+        floor = self._filter_body.clearance(q0[None, :])[0]
+        return self._first_reachable(
+            options, q0, accept=lambda path: self._clear_of_body(np.vstack([q0, path]), False, floor))[1]
 
-    def _first_reachable(self, options, q: np.ndarray) -> tuple[int, np.ndarray]:
+    def _first_reachable(self, options, q: np.ndarray, accept=None) -> tuple[int, np.ndarray]:
         """(index, joint path) of the first pose list in ``options`` (callables)
-        that IK follows from ``q``; the first option's PlanError when none does."""
-        error = None
+        that IK follows from ``q`` and that ``accept(path)`` admits; when it
+        admits none, the first that IK follows; the first option's PlanError
+        when none does."""
+        error, reachable = None, None
         for index, poses in enumerate(options):
             try:
-                return index, ik_path(self.ik, poses(), q)
+                path = ik_path(self.ik, poses(), q)
             except PlanError as e:
                 error = error or e
-        raise error
+                continue
+            if accept is None or accept(path):
+                return index, path
+            reachable = reachable or (index, path)
+        if reachable is None:
+            raise error
+        return reachable
 
-    def _stage_path(self, lifted, rotation, staging, q) -> np.ndarray:
-        """Lifted fruit to the staging point, turning for the release while it
-        rises; else turning on the way across (near the chest the turned
-        gripper is out of reach at the lift point); else the staging pose alone,
-        turned or, failing that, not turned (the delivery then turns it on the
-        way to the palm: it starts from the gripper's rotation)."""
-        turned = self._delivery_rotation
+    def _stage_path(self, lifted, rotation, staging, turned, q) -> np.ndarray:
+        """Lifted fruit to the staging point, turning to ``turned`` (the release
+        rotation, or the grasp's where turned it would not clear the chest)
+        while it rises; else turning on the way across (near the chest the
+        turned gripper is out of reach at the lift point); else the staging
+        pose alone, turned or, failing that, not turned (the delivery then
+        turns it on the way to the palm: it starts from the gripper's rotation)."""
         return self._first_reachable((
             lambda: lifted_path(lifted, rotation, staging, turned, staging[2], turn_while_rising=True),
             lambda: lifted_path(lifted, rotation, staging, turned, staging[2]),
@@ -248,8 +292,43 @@ class MotionPlanner:
 
     def _grasp_rotation(self, grasp: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
         """The top-down grasp turned about the vertical to a yaw IK reaches
-        (``planning.ik.solve_grasp``; the nominal GRASP_ROTATION where it works)."""
+        (``planning.ik.solve_grasp``; the nominal GRASP_ROTATION where it
+        works) and, where upright it would leave the gripper inside the
+        filter's chest clearance, tilted away from the torso by the least of
+        ``GRASP_TILTS`` that clears it; the upright grasp when none does."""
+        away = grasp[:2] - self._torso_xy
+        for tilt in GRASP_TILTS:
+            admitted = []
+
+            def clear(result, rotation):
+                admitted.append(self._grasp_clear_of_body(grasp, rotation, result.q))
+                return admitted[-1]
+
+            result, rotation = solve_grasp(self.ik, grasp, tilted_away(GRASP_ROTATION, tilt, away),
+                                           q_seed, accept=clear)
+            if result.success and admitted and admitted[-1]:
+                return rotation
         return solve_grasp(self.ik, grasp, GRASP_ROTATION, q_seed)[1]
+
+    def _grasp_clear_of_body(self, grasp: np.ndarray, rotation: np.ndarray,
+                             q_grasp: np.ndarray) -> bool:
+        """Whether the gripper keeps the filter's chest clearance (plus
+        BODY_SLACK) at the grasp, the pre-grasp and the highest reachable lift."""
+        c = self.config
+        pre = self._probe_ik.solve(grasp + [0, 0, c.pregrasp_height], rotation, q_grasp)
+        if not (pre.success and self._clear_of_body(np.array([q_grasp, pre.q]), holding=False)):
+            return False
+        for height in [c.lift_height] + [h for h in LIFT_HEIGHTS if h < c.lift_height]:
+            lift = self._probe_ik.solve(grasp + [0, 0, height], rotation, q_grasp)
+            if lift.success:
+                return self._clear_of_body(lift.q[None, :], holding=True)
+        return False
+
+    def _clear_of_body(self, q_path: np.ndarray, holding: bool, floor: float = np.inf) -> bool:
+        """Whether ``q_path`` keeps the filter's chest clearance plus BODY_SLACK
+        (or, where ``floor`` is lower, does not go below ``floor``)."""
+        clearance = self._filter_body.clearance(np.atleast_2d(q_path), holding)[0]
+        return clearance >= min(self._body_required, floor) - 1e-6
 
     def _above_table_limit(self, grasp: np.ndarray, rotation: np.ndarray,
                            q_seed: np.ndarray) -> np.ndarray:
@@ -292,12 +371,13 @@ class MotionPlanner:
         over_q = self.ik.solve(over, rotation, via_q.q)
         if via_q.success and over_q.success:
             options.append((np.array([via_q.q, over_q.q]), over))
-        detour = lifted_path(start.translation, start.rotation, over, rotation, over[2],
-                             turn_while_rising=True)
         near_hand = self._speed_near_hand(obs.palm)
-        chosen = self._free_move(timeline, [path for path, _ in options],
-                                 ik_path(self.ik, detour, start_q), obs, "carry", holding=True,
-                                 tcp_speed=near_hand)
+        try:
+            detour = self._carry_detour(start, over, rotation, start_q)
+        except PlanError as error:
+            detour = error                     # raised only if no joint-space carry is clear
+        chosen = self._free_move(timeline, [path for path, _ in options], detour, obs,
+                                 "carry", holding=True, tcp_speed=near_hand)
         above = over if chosen is None else options[chosen][1]
         lower = lifted_path(above, rotation, release, rotation, above[2])
         timeline.add_motion(ik_path(self.ik, lower, timeline.final_q), self.limits, "lower",
@@ -315,23 +395,28 @@ class MotionPlanner:
         ``lifted`` (a hook: always here)."""
         return True
 
-    def _staging_position(self, lifted: np.ndarray, rotation: np.ndarray, q_seed: np.ndarray,
-                          obs) -> np.ndarray:
-        """The highest point over the lift, up to the transit height over the
-        expected palm, where the turned gripper keeps ``clearance_margin``
-        beyond the filter's margins from the body and the table."""
+    def _staging_pose(self, lifted: np.ndarray, rotation: np.ndarray, q_seed: np.ndarray,
+                      obs) -> tuple[np.ndarray, np.ndarray]:
+        """(point, rotation) where the held object waits: the highest point over
+        the lift, up to the transit height over the expected palm, where the
+        gripper turned for the release (else, next to the chest, still in the
+        grasp's rotation ``rotation``) keeps ``clearance_margin`` beyond the
+        filter's margins from the body and the table, and the filter's own
+        chest clearance; the lift point, unturned, when none does."""
         top = max(lifted[2], self.expected_palm[2] + self.config.transit_height)
-        for z in np.linspace(top, lifted[2], max(2, int(np.ceil((top - lifted[2]) / 0.02)) + 1)):
-            point = np.array([lifted[0], lifted[1], z])
-            if not self.staging_allowed(point, lifted):
-                continue
-            result = self.ik.solve(point, rotation, q_seed)
-            if result.success and all(
-                    model.clearance(result.q[None, :], holding=True)[0]
-                    >= required + self.config.clearance_margin
-                    for model, required in self._obstacle_models(obs)[:2]):
-                return point
-        return lifted
+        heights = np.linspace(top, lifted[2], max(2, int(np.ceil((top - lifted[2]) / 0.02)) + 1))
+        for staged_rotation in (self._delivery_rotation, rotation):
+            for z in heights:
+                point = np.array([lifted[0], lifted[1], z])
+                if not self.staging_allowed(point, lifted):
+                    continue
+                result = self.ik.solve(point, staged_rotation, q_seed)
+                if result.success and self._clear_of_body(result.q[None, :], holding=True) and all(
+                        model.clearance(result.q[None, :], holding=True)[0]
+                        >= required + self.config.clearance_margin
+                        for model, required in self._obstacle_models(obs)[:2]):
+                    return point, staged_rotation
+        return lifted, rotation
 
     def _release_rotation(self, start_q: np.ndarray, above: np.ndarray) -> np.ndarray:
         """HANDOVER_ROTATION, rolled 90 deg about the gripper axis for the
@@ -358,9 +443,10 @@ class MotionPlanner:
                    label: str, holding: bool, tcp_speed=None) -> int | None:
         """The first of the joint paths ``options`` (waypoints after the
         timeline's end, joined by TOPP-RA's spline) whose sweep is clear, else
-        the Cartesian detour; TCP speed capped at ``tcp_speed`` (default
-        ``free_tcp_speed``).  Returns the index of the option taken (None: the
-        detour)."""
+        the Cartesian detour ``detour_q`` (a joint path, or the PlanError that
+        planning it raised, raised now); TCP speed capped at
+        ``tcp_speed`` (default ``free_tcp_speed``).  Returns the index of the
+        option taken (None: the detour)."""
         c = self.config
         speed = c.free_tcp_speed if tcp_speed is None else tcp_speed
         if c.joint_space_moves:
@@ -371,9 +457,22 @@ class MotionPlanner:
                     timeline.add_trajectory(trajectory, label)
                     self.move_kinds[label] = "joint"
                     return index
+        if isinstance(detour_q, PlanError):
+            raise detour_q
         timeline.add_motion(detour_q, self.limits, label, tcp_speed=speed)
         self.move_kinds[label] = "detour"
         return None
+
+    def _carry_detour(self, start, over: np.ndarray, rotation: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Joint path of the carry's Cartesian detour to ``over`` the palm: up
+        while turning to the release rotation, then across; else up, then
+        turning on the way across (next to the chest the turned gripper is out
+        of reach at the start); else the pose over the palm alone."""
+        return self._first_reachable((
+            lambda: lifted_path(start.translation, start.rotation, over, rotation, over[2],
+                                turn_while_rising=True),
+            lambda: lifted_path(start.translation, start.rotation, over, rotation, over[2]),
+            lambda: [(over, rotation)]), q)[1]
 
     def _speed_near_hand(self, palm):
         """TCP speed cap (a function of the TCP position) near the open hand:

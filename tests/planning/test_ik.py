@@ -134,3 +134,38 @@ def test_solve_grasp_keeps_the_nominal_yaw_where_it_works_and_turns_only_about_z
         assert result.success and np.allclose(R, nominal)
     # Any returned rotation is the nominal one turned about the world vertical.
     np.testing.assert_allclose(R[2], nominal[2], atol=1e-12)
+
+
+def test_solve_grasp_skips_yaws_the_caller_refuses_and_falls_back_to_the_first_success(arm):
+    from planning.ik import GRASP_YAWS, IkSolver, solve_grasp, yawed
+    import pinocchio as pin
+    nominal = pin.utils.rotate("y", np.pi / 2)
+    ik = IkSolver(arm)
+    point = arm.tcp_pose(arm.q_home).translation + np.array([0.1, 0.0, -0.1])
+    tried = []
+
+    def refuse_nominal(result, R):
+        tried.append(R)
+        return not np.allclose(R, nominal)
+
+    result, R = solve_grasp(ik, point, nominal, arm.q_home, accept=refuse_nominal)
+    assert result.success and not np.allclose(R, nominal)
+    assert any(np.allclose(t, nominal) for t in tried)         # the nominal was offered first
+    result, R = solve_grasp(ik, point, nominal, arm.q_home, accept=lambda r, R: False)
+    first = next(yawed(nominal, y) for y in GRASP_YAWS if ik.solve(point, yawed(nominal, y), arm.q_home).success)
+    assert result.success and np.allclose(R, first)
+
+
+def test_tilted_away_leans_the_tool_top_towards_the_direction_and_keeps_a_rotation():
+    from planning.ik import tilted_away
+    import pinocchio as pin
+    down = pin.utils.rotate("y", np.pi)                     # tool z pointing down
+    angle, away = np.deg2rad(20.0), np.array([1.0, 1.0])
+    R = tilted_away(down, angle, away)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(R), 1.0)
+    u = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    top = -R[:, 2]                                           # the gripper's top: opposite the approach
+    np.testing.assert_allclose(top, np.cos(angle) * np.array([0, 0, 1.0]) + np.sin(angle) * u, atol=1e-12)
+    np.testing.assert_allclose(tilted_away(down, 0.0, away), down)
+    np.testing.assert_allclose(tilted_away(down, angle, [0.0, 0.0]), down)

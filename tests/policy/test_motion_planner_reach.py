@@ -26,3 +26,32 @@ def test_grasp_plans_exist_where_the_first_path_is_out_of_reach(point):
     assert labels[:2] == ["approach", "descend"] and "lift" in labels and labels[-1] == "stage"
     q_end = timeline.q_at(timeline.end_time)
     assert planner.arm.within_limits(q_end)
+
+
+def filter_chest_clearance(planner, timeline) -> float:
+    """Smallest clearance of the gripper (and the held fruit after the close)
+    from the chest and head along the plan, by the safety filter's own model."""
+    from planning.expert_plans import ClearanceModel
+    from planning.safety.constraints.self_clearance import body_boxes
+    from planning.safety.spheres import ARM_SPHERES, RobotSpheres
+    body = ClearanceModel(planner.arm, RobotSpheres(planner.arm, ARM_SPHERES,
+                                                    fruit_radius=planner.safety.fruit_radius))
+    for i, box in enumerate(body_boxes(planner.arm)):
+        body.add_box(f"body{i}", box, planner.safety.self_clearance.groups)
+    worst = np.inf
+    for t in np.arange(0.0, timeline.end_time, 0.02):
+        label = timeline.label_at(t)
+        q = timeline.q_at(t)[None, :]
+        worst = min(worst, body.clearance(q, holding=label in ("lift", "stage"))[0])
+    return worst
+
+
+@pytest.mark.parametrize("point", [[0.55, -0.07], [0.55, 0.05]])
+def test_grasp_plans_in_front_of_the_chest_keep_the_filters_chest_clearance(point):
+    """Upright, the gripper over these fruits sits inside the filter's chest
+    clearance: the filter held the arm back for ~18 s and the staging slid it
+    towards the human (premature_move).  The plan must stay where the filter
+    lets the arm go (fails on the planner before the tilted grasp)."""
+    planner, timeline = plan_at(point)
+    sc = planner.safety.self_clearance
+    assert filter_chest_clearance(planner, timeline) >= sc.margin + sc.barrier.margin
