@@ -18,9 +18,9 @@ speed-separation slack freed (diagnostics.fallback says so).
 
 Least shortfall (``least_shortfall``): if the fallback QP fails too (several barriers, each
 reachable alone, cannot be met together within the joint box), it is solved
-once more with every barrier row softened by the one slack sigma >= 0,
+once more with every human-clearance row softened by the one slack sigma >= 0,
 
-    g_r^T v + sigma >= lo_r   (every barrier row r),   joint box hard,
+    g_r^T v + sigma >= lo_r   (every human row r),   joint box and other rows hard,
     minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + w_s sigma^2 + SHORTFALL_WEIGHT sigma
 
 which is feasible whenever the box and the hard rows are (sigma large
@@ -32,6 +32,16 @@ reference is the previous velocity: no progress towards the policy's goal
 (rest as the reference was tried: in the closed-loop bench it let the arm
 close more contacts, 103 against 59 steps in one case).
 
+Its last pass: where the hard rows themselves cannot be met within the box (a
+push has folded the arm into itself or pinned it against the body), the same
+QP is solved with the table, self and own-arm rows softened by the same sigma
+too (LAST_PASS_SOFTENED; diagnostics.fallback = "least shortfall, every
+barrier").  It is feasible whenever the joint box is, so the arm makes the
+largest shortfall of any barrier as small as the box allows instead of
+braking blind.  There the human rows weigh no more than the others, which is
+why it comes only after the human-first pass.  It has its own QP object (more
+slack entries in its pattern), so the first passes keep their problem.
+
 Yielding to a push (``yield_to_push``): when the human pushes the arm, the
 plant leaves the command state and the PD would drive it back into the
 person.  So when the measured q is more than ``yield_tolerance`` from the
@@ -42,7 +52,7 @@ anticipation) and the measured state is farther from the human
 the arm gives way to the push instead of springing back (diagnostics.yielded).
 
 Safe stop: if an input is NaN/inf (or the human is unknown and
-``stop_when_human_unknown``), or the least-shortfall QP fails too, every joint
+``stop_when_human_unknown``), or the least-shortfall QP's last pass fails too, every joint
 decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
 then holds; the gripper keeps its last command; the reason is reported.  This
 respects the position limits because the braking-distance bound held before.
@@ -102,6 +112,8 @@ from planning.safety.config import SafetyFilterConfig
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
 SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
 SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
+# The rows its last pass softens as well before a safe stop (module docstring).
+LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance")
 
 
 @dataclass
@@ -198,6 +210,10 @@ class SafetyFilter:
         self.p_diagonal = 2.0 * np.concatenate([self.weights + cfg.regularization, [ss.slack_weight]])
         self.pattern = self._sparsity_pattern()
         self.qp = SafetyQp(self.p_diagonal, self.num_rows, cfg.osqp, self.pattern)
+        # The last pass has its own QP (its pattern has more slack entries), so
+        # the first passes' problem stays the same one.
+        self.last_pass_qp = SafetyQp(self.p_diagonal, self.num_rows, cfg.osqp,
+                                     self._sparsity_pattern(LAST_PASS_SOFTENED))
         self._A = np.zeros((self.num_rows, NX), order="F")       # column-major, as OSQP stores it
         self._lo, self._hi = np.empty(self.num_rows), np.empty(self.num_rows)
         self._A[:self.num_box_rows, :NV] = np.eye(NV)[:self.num_box_rows]
@@ -212,12 +228,12 @@ class SafetyFilter:
         array.setflags(write=False)
         return array
 
-    def _sparsity_pattern(self) -> np.ndarray:
+    def _sparsity_pattern(self, softened=SOFTENED_CONSTRAINTS) -> np.ndarray:
         """Box rows: the identity; every constraint's ``column_pattern``; the slack row."""
         parts = [np.eye(NV, NX, dtype=bool)] if self.box_constraints else []
         for c in self.row_constraints:
             pattern = c.column_pattern()
-            if c.name in SOFTENED_CONSTRAINTS:
+            if c.name in softened:
                 pattern[:, SLACK] = True            # softened only in the least-shortfall QP
             parts.append(pattern)
         parts.append(np.eye(1, NX, SLACK, dtype=bool))
@@ -440,6 +456,11 @@ class SafetyFilter:
             last.solve_time += result.solve_time
             last.iterations += result.iterations
             result, fallback = last, "least shortfall"
+        if not result.accepted and cfg.least_shortfall:
+            last = self._least_shortfall(state, context, LAST_PASS_SOFTENED)
+            last.solve_time += result.solve_time
+            last.iterations += result.iterations
+            result, fallback = last, "least shortfall, every barrier"
         self._last_result = result
         if not result.accepted:
             self._last_qp_reason = f"qp {result.status}"
@@ -454,19 +475,20 @@ class SafetyFilter:
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
 
-    def _least_shortfall(self, state: StepState, context: StepContext):
-        """The last-resort QP (module docstring): the human rows share sigma."""
+    def _least_shortfall(self, state: StepState, context: StepContext, softened=SOFTENED_CONSTRAINTS):
+        """The last-resort QP (module docstring): the ``softened`` rows share sigma."""
         context.recover = False
         context.last_resort = True
         context.cache.clear()
         A, lo, hi = self.assemble(state, context, slack=True)
         for c, rows in zip(self.row_constraints, self.row_slices):
-            if c.name in SOFTENED_CONSTRAINTS:
+            if c.name in softened:
                 used = np.isfinite(lo[rows])
                 A[rows][used, SLACK] = 1.0
         c = np.empty(NX)
         c[:NV], c[SLACK] = -2.0 * (self.weights + self.config.regularization) * state.v_prev, SHORTFALL_WEIGHT
-        return self.qp.solve(c, A, lo, hi)
+        qp = self.qp if softened == SOFTENED_CONSTRAINTS else self.last_pass_qp
+        return qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):
         """(A, lo, hi) of the QP: one identity block with the intersected joint

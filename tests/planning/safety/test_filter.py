@@ -229,3 +229,58 @@ def test_the_quick_input_check_agrees_with_the_detailed_one(arm, seed):
         assert quick == (filt._first_bad_input(inputs.arm_command, inputs.arm_state, inputs, h, p) == "")
         outcomes.add(quick)
     assert outcomes == {True, False}
+
+
+def chest_clearance(arm):
+    """The gripper's clearance from the chest and head by the filter's own spheres and boxes."""
+    from planning.expert_plans import ClearanceModel
+    from planning.safety.constraints.self_clearance import body_boxes
+    from planning.safety.spheres import ARM_SPHERES, RobotSpheres
+    model = ClearanceModel(arm, RobotSpheres(arm, ARM_SPHERES, fruit_radius=SafetyFilterConfig().fruit_radius))
+    for i, box in enumerate(body_boxes(arm)):
+        model.add_box(f"body{i}", box, ("gripper", "fruit"))
+    return lambda q: model.clearance(q[None, :])[0]
+
+
+def rushing_into_the_chest(arm):
+    """(q, v): the gripper 1 cm from the chest (the filter keeps 2.5 cm) and
+    moving into it faster than one step of the acceleration limit can undo."""
+    d = chest_clearance(arm)
+    q = arm.q_home.copy()
+    for _ in range(200):
+        g = np.array([(d(q + 1e-5 * e) - d(q - 1e-5 * e)) / 2e-5 for e in np.eye(6)])
+        if d(q) <= 0.01:
+            break
+        q = q - 0.002 * g / np.linalg.norm(g)
+    return q, -0.6 * g / np.linalg.norm(g)
+
+
+def test_a_step_no_hard_row_allows_is_answered_by_the_last_pass_not_a_blind_brake(arm):
+    """Inside the chest clearance and still rushing in: "no worse" needs more
+    deceleration than one step has, so every pass with the self rows hard is
+    infeasible.  The last pass softens them too and brakes along the barrier
+    instead of per joint (the blind safe stop, what the filter did before):
+    the gripper comes within 0.5 mm of the blind brake's closest approach (the
+    QP makes the largest linearised shortfall smallest, not this one distance;
+    measured 0.05 mm closer) and then backs out of the clearance, where the
+    safe stop would hold it inside."""
+    q0, v0 = rushing_into_the_chest(arm)
+    d = chest_clearance(arm)
+    filt = SafetyFilter(arm)
+    filt.reset(q0, v0, gripper=0.1)
+    a_step = arm.limits.a_max * DT
+    q, v, brake_q, brake_v, fallbacks = q0.copy(), v0.copy(), q0.copy(), v0.copy(), []
+    filtered, braked = [], []
+    for _ in range(60):
+        out = filt.step(FilterInputs(hold_command(q0), np.r_[q, v], 0.1, 0.1))
+        assert out.diagnostics.safe_stop_reason == ""
+        assert np.all(np.abs(out.v - v) <= a_step + 1e-6)             # within the acceleration box
+        fallbacks.append(out.diagnostics.fallback)
+        q, v = out.q_next, out.v
+        brake_v = brake_v - np.clip(brake_v, -a_step, a_step)
+        brake_q = brake_q + brake_v * DT
+        filtered.append(d(q))
+        braked.append(d(brake_q))
+    assert fallbacks[0] == "least shortfall, every barrier"
+    assert min(filtered) >= min(braked) - 5e-4
+    assert filtered[-1] > braked[-1] + 0.015
