@@ -91,6 +91,11 @@ class GroundedConfig:
     # Phases (phases.py).
     stable_time: float = 1.0           # s a gesture holds before it counts (SIP backend none)
     min_votes: int = 1                 # pointing frames that grounded an object
+    # s between grounding votes while the hand points: every head-camera frame
+    # (10 Hz), not every replan.  A far hand's ray lands on the object in one
+    # frame and passes over it the next; sampled at the 2 Hz replan the policy
+    # saw only the misses (BENCHMARKS.md, far-hand block).
+    vote_period: float = 0.1
     # Palm from the 21 keypoints lifted with depth (palm.py).
     palm_frames: int = 5               # latest open-palm estimates averaged
     # Prior height of the palm above the table top before the palm is seen: the

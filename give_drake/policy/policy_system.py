@@ -27,7 +27,9 @@ Ports
 Backends are named in ``give_drake.policy.config.POLICY_BACKENDS`` (name ->
 "module:factory", loaded lazily by ``give_drake.policy.factory``); each factory is
 ``(plant, scenario, config) -> backend`` whose object has ``reset()`` and
-``act(observation) -> ActionChunk``.  A backend that raises is reported through
+``act(observation) -> ActionChunk``; a backend with an ``observe_period`` (s) also
+gets ``observe(observation)`` that often, between replans (the grounded
+backend's per-frame votes); its failure is reported at the next replan.  A backend that raises is reported through
 ``policy_error`` and the robot holds (an empty chunk) -- never an exception in
 the diagram; ``error_reason(context)`` says when and why in one line.  The privileged inputs exist for the expert (the stand-in for the
 paper's teleoperator); learned backends must not read them.
@@ -90,6 +92,10 @@ class PolicySystem(LeafSystem):
                                      prerequisites_of_calc={self.all_state_ticket()})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
         self.DeclarePeriodicUnrestrictedUpdateEvent(config.replan_period, 0.0, self._replan)
+        observe_period = getattr(self._backend, "observe_period", None)
+        if observe_period:
+            self.DeclarePeriodicPublishEvent(observe_period, 0.0, self._observe_frame)
+        self._observe_error: Exception | None = None
 
     @property
     def backend(self):
@@ -97,6 +103,17 @@ class PolicySystem(LeafSystem):
 
     def _reset(self, context, state) -> None:
         self._backend.reset()
+        self._observe_error = None
+
+    def _observe_frame(self, context) -> None:
+        """The backend's per-frame look (a publish: the backend keeps what it
+        learns; a failure waits for the next replan, which records it)."""
+        if self._observe_error is not None or context.get_discrete_state(self._status).value()[0] > 0:
+            return
+        try:
+            self._backend.observe(self._observe(context))
+        except Exception as e:                 # reported by _replan
+            self._observe_error = e
 
     def _replan(self, context, state) -> None:
         errored = context.get_discrete_state(self._status).value()[0] > 0
@@ -104,6 +121,8 @@ class PolicySystem(LeafSystem):
             return
         start = time.perf_counter()
         try:
+            if self._observe_error is not None:
+                raise self._observe_error
             chunk = self._backend.act(self._observe(context))
             error = chunk.validation_error()
             if error:

@@ -78,6 +78,37 @@ def test_a_failing_backend_holds_the_robot_and_reports(scenario_and_plant, backe
     assert len(backend.observations) == (2 if backend.fail_at else 1)   # no calls after
 
 
+class ObservingBackend(RecordingBackend):
+    """A backend that also looks at every frame (``observe_period``)."""
+
+    observe_period = 0.1
+
+    def __init__(self, fail_observe_at=None):
+        super().__init__()
+        self.frames, self.fail_observe_at = [], fail_observe_at
+
+    def observe(self, obs):
+        self.frames.append(round(obs.time, 6))
+        if self.fail_observe_at is not None and obs.time >= self.fail_observe_at:
+            raise RuntimeError("observe exploded")
+
+
+def test_a_backend_with_an_observe_period_sees_every_frame_between_replans(scenario_and_plant):
+    backend = ObservingBackend()
+    system, context = run(*scenario_and_plant, backend)
+    assert backend.frames == [round(0.1 * k, 6) for k in range(12)]
+    assert [round(o.time, 6) for o in backend.observations] == [0.0, 0.5, 1.0]
+
+
+def test_a_failing_observe_is_reported_at_the_next_replan(scenario_and_plant):
+    backend = ObservingBackend(fail_observe_at=0.3)
+    system, context = run(*scenario_and_plant, backend)
+    assert system.GetOutputPort("policy_error").Eval(context)[0] == 1.0
+    assert "observe exploded" in system.error_reason(context)
+    assert "t=0.50" in system.error_reason(context)
+    assert backend.frames[-1] == 0.3                 # no more looks after the failure
+
+
 def test_unknown_backend_is_a_clear_error(scenario_and_plant):
     scenario, plant = scenario_and_plant
     with pytest.raises(ValueError, match="field 'policy.backend': unknown backend 'magic'"):

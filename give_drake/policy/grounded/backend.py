@@ -6,12 +6,15 @@ ray's 3D hit), the SIP instruction -- plus the raw head RGB-D frame, the head
 camera's pose and intrinsics, and the robot state.  Never the privileged
 ``object_poses``, ``human_phase`` or ``palm`` (they are left unconnected).
 
-At every replan:
+Every ``vote_period`` (``observe``, the head camera's 10 Hz):
 
   1. While the hand points, the objects on the table are segmented from the
      head depth + colour (``localisation``) and the one GIVE grounds in this
      frame (``targeting``, by ``vgp.mode``) gets a vote.  Every object seen
      keeps its latest estimated centre (the obstacles of the plans).
+
+At every replan (``act``):
+
   2. ``phases.PhaseTracker``: pick when the pointing phase's SIP instruction
      arrives (SIP ``none``: the pointing gesture held ``stable_time`` s); hand
      over when the open-palm phase's arrives (or the open palm held).
@@ -78,12 +81,19 @@ class GroundedBackend(MotionPlanner):
         self.phases.reset()
 
     # --- decisions -------------------------------------------------------------
+    @property
+    def observe_period(self) -> float:
+        """s between ``observe`` calls (the PolicySystem's per-frame event)."""
+        return self.grounded.vote_period
+
+    def observe(self, obs) -> None:
+        """One camera frame: a vote for the object GIVE grounds while the hand points."""
+        if self.stage == ExpertStage.WAIT and _gesture(obs) == "pointing":
+            self._vote(obs)
+
     def act(self, obs) -> ActionChunk:
         self.advance_clock(obs)
-        hand = obs.hand
-        gesture = hand.gesture if hand is not None and hand.hand_present else "none"
-        if self.stage == ExpertStage.WAIT and gesture == "pointing":
-            self._vote(obs)
+        gesture = _gesture(obs)
         if gesture == "open_palm" and obs.head_camera_pose is not None:
             self._observe_palm(obs)
         self.phases.update(obs.time, gesture, obs.instruction)
@@ -159,3 +169,8 @@ class GroundedBackend(MotionPlanner):
 def make_grounded(plant, scenario, config: PolicyConfig) -> GroundedBackend:
     return GroundedBackend(scenario, config, getattr(scenario, "grounded", None),
                            getattr(scenario, "expert", None))
+
+
+def _gesture(obs) -> str:
+    hand = obs.hand
+    return hand.gesture if hand is not None and hand.hand_present else "none"

@@ -53,9 +53,9 @@ def test_picks_the_grounded_object_when_the_pointing_instruction_arrives(system_
     system, context, scenario = system_and_context
     assert not any(system.GetInputPort(p).HasValue(context) for p in PRIVILEGED)
     simulator = Simulator(system, context)
-    simulator.AdvanceTo(0.6)                      # two pointing frames, no SIP reply yet
+    simulator.AdvanceTo(0.6)                      # frames at 0, 0.1, ..., 0.5; no SIP reply yet
     backend: GroundedBackend = system.backend
-    assert backend.stage == ExpertStage.WAIT and backend.votes == ["mango", "mango"]
+    assert backend.stage == ExpertStage.WAIT and backend.votes == ["mango"] * 6   # a vote per frame, not per replan (2)
     assert system.GetOutputPort("action_chunk").Eval(context).is_empty
     reply = SemanticTuple("The human is pointing with the index finger toward the target object.",
                           "Pick it up.")
