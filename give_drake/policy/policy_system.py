@@ -29,7 +29,8 @@ Backends are named in ``give_drake.policy.config.POLICY_BACKENDS`` (name ->
 ``(plant, scenario, config) -> backend`` whose object has ``reset()`` and
 ``act(observation) -> ActionChunk``; a backend with an ``observe_period`` (s) also
 gets ``observe(observation)`` that often, between replans (the grounded
-backend's per-frame votes); its failure is reported at the next replan.  A backend that raises is reported through
+backend's per-frame votes), and is told so (``frames_observed = True``); its
+failure is reported at the next replan.  A backend that raises is reported through
 ``policy_error`` and the robot holds (an empty chunk) -- never an exception in
 the diagram; ``error_reason(context)`` says when and why in one line.  The privileged inputs exist for the expert (the stand-in for the
 paper's teleoperator); learned backends must not read them.
@@ -95,6 +96,7 @@ class PolicySystem(LeafSystem):
         observe_period = getattr(self._backend, "observe_period", None)
         if observe_period:
             self.DeclarePeriodicPublishEvent(observe_period, 0.0, self._observe_frame)
+            self._backend.frames_observed = True
         self._observe_error: Exception | None = None
 
     @property

@@ -65,6 +65,9 @@ class GroundedBackend(MotionPlanner):
         self.phases = PhaseTracker(scenario.prompt.backend != "none", self.grounded.stable_time)
         super().__init__(scenario, policy, expert)
         self.target = None
+        # Set by a PolicySystem that calls ``observe`` every ``observe_period``;
+        # otherwise (openpi's serve_policy) ``act`` looks at its own frame.
+        self.frames_observed = False
         # Not the scenario's handover position (that is the simulator's truth):
         # only a height prior until the palm is seen, then the estimate.
         self.expected_palm = np.array([np.nan, np.nan,
@@ -93,6 +96,8 @@ class GroundedBackend(MotionPlanner):
 
     def act(self, obs) -> ActionChunk:
         self.advance_clock(obs)
+        if not self.frames_observed:        # no per-frame hook (serve_policy): look now
+            self.observe(obs)
         gesture = _gesture(obs)
         if gesture == "open_palm" and obs.head_camera_pose is not None:
             self._observe_palm(obs)
