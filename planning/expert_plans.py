@@ -47,6 +47,7 @@ import toppra.constraint
 
 from planning.ik import IkSolver
 from planning.retiming import RetimedTrajectory, retime
+from planning.safety.constraints.self_clearance import body_boxes
 from planning.safety.geometry import Box, sphere_box_clearance
 from planning.safety.spheres import RobotSpheres
 
@@ -245,6 +246,15 @@ class ClearanceModel:
     def __init__(self, arm, spheres=None):
         self.spheres = spheres or RobotSpheres(arm)
         self.obstacles: list[tuple[str, Box, np.ndarray]] = []
+
+    @classmethod
+    def of_body(cls, arm, spheres: RobotSpheres, groups=("gripper", "fruit")) -> "ClearanceModel":
+        """``spheres``' ``groups`` against the chest and head boxes that the
+        filter's self clearance keeps them from (``body_boxes``)."""
+        model = cls(arm, spheres)
+        for i, box in enumerate(body_boxes(arm)):
+            model.add_box(f"body{i}", box, groups)
+        return model
 
     def add_box(self, name: str, box: Box, groups=("gripper", "fruit")) -> None:
         self.obstacles.append((name, box, self.spheres.mask(*groups)))

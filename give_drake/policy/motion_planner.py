@@ -112,10 +112,9 @@ class MotionPlanner:
                                     fruit_radius=self.safety.fruit_radius)
         # Where the filter will hold the gripper back: its exact cover against
         # the chest and head, for the poses a plan must be able to reach.
-        self._filter_body = ClearanceModel(self.arm, RobotSpheres(
-            self.arm, ARM_SPHERES, fruit_radius=self.safety.fruit_radius))
-        for i, box in enumerate(body_boxes(self.arm)):
-            self._filter_body.add_box(f"body{i}", box, self.safety.self_clearance.groups)
+        self._filter_body = ClearanceModel.of_body(
+            self.arm, RobotSpheres(self.arm, ARM_SPHERES, fruit_radius=self.safety.fruit_radius),
+            self.safety.self_clearance.groups)
         sc = self.safety.self_clearance
         self._body_required = sc.margin + sc.barrier.margin + BODY_SLACK
         self._torso_xy = body_boxes(self.arm)[0].centre[:2]
@@ -523,9 +522,7 @@ class MotionPlanner:
     def _obstacle_models(self, obs) -> list[tuple[ClearanceModel, float]]:
         """(model, required clearance) for the body, the table and the other fruits."""
         s = self.safety
-        body = ClearanceModel(self.arm, self.spheres)
-        for i, box in enumerate(body_boxes(self.arm)):
-            body.add_box(f"body{i}", box, s.self_clearance.groups)
+        body = ClearanceModel.of_body(self.arm, self.spheres, s.self_clearance.groups)
         table = ClearanceModel(self.arm, self.spheres)
         table.add_box("table", table_box(s.table_clearance), s.table_clearance.groups)
         fruits = ClearanceModel(self.arm, self.spheres)

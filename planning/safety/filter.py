@@ -451,16 +451,13 @@ class SafetyFilter:
             retry.solve_time += result.solve_time
             retry.iterations += result.iterations
             result, fallback = retry, "no recovery, speed slack"
-        if not result.accepted and cfg.least_shortfall:
-            last = self._least_shortfall(state, context)
+        for last_pass, name in ((False, "least shortfall"), (True, "least shortfall, every barrier")):
+            if result.accepted or not cfg.least_shortfall:
+                break
+            last = self._least_shortfall(state, context, last_pass)
             last.solve_time += result.solve_time
             last.iterations += result.iterations
-            result, fallback = last, "least shortfall"
-        if not result.accepted and cfg.least_shortfall:
-            last = self._least_shortfall(state, context, LAST_PASS_SOFTENED)
-            last.solve_time += result.solve_time
-            last.iterations += result.iterations
-            result, fallback = last, "least shortfall, every barrier"
+            result, fallback = last, name
         self._last_result = result
         if not result.accepted:
             self._last_qp_reason = f"qp {result.status}"
@@ -475,8 +472,10 @@ class SafetyFilter:
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
 
-    def _least_shortfall(self, state: StepState, context: StepContext, softened=SOFTENED_CONSTRAINTS):
-        """The last-resort QP (module docstring): the ``softened`` rows share sigma."""
+    def _least_shortfall(self, state: StepState, context: StepContext, last_pass: bool = False):
+        """The last-resort QP (module docstring): the human rows share sigma, and
+        in the ``last_pass`` (its own QP object) the body's rows too."""
+        softened, qp = (LAST_PASS_SOFTENED, self.last_pass_qp) if last_pass else (SOFTENED_CONSTRAINTS, self.qp)
         context.recover = False
         context.last_resort = True
         context.cache.clear()
@@ -487,7 +486,6 @@ class SafetyFilter:
                 A[rows][used, SLACK] = 1.0
         c = np.empty(NX)
         c[:NV], c[SLACK] = -2.0 * (self.weights + self.config.regularization) * state.v_prev, SHORTFALL_WEIGHT
-        qp = self.qp if softened == SOFTENED_CONSTRAINTS else self.last_pass_qp
         return qp.solve(c, A, lo, hi)
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):

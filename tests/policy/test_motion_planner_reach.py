@@ -32,12 +32,10 @@ def filter_chest_clearance(planner, timeline) -> float:
     """Smallest clearance of the gripper (and the held fruit after the close)
     from the chest and head along the plan, by the safety filter's own model."""
     from planning.expert_plans import ClearanceModel
-    from planning.safety.constraints.self_clearance import body_boxes
     from planning.safety.spheres import ARM_SPHERES, RobotSpheres
-    body = ClearanceModel(planner.arm, RobotSpheres(planner.arm, ARM_SPHERES,
-                                                    fruit_radius=planner.safety.fruit_radius))
-    for i, box in enumerate(body_boxes(planner.arm)):
-        body.add_box(f"body{i}", box, planner.safety.self_clearance.groups)
+    body = ClearanceModel.of_body(planner.arm, RobotSpheres(
+        planner.arm, ARM_SPHERES, fruit_radius=planner.safety.fruit_radius),
+        planner.safety.self_clearance.groups)
     worst = np.inf
     for t in np.arange(0.0, timeline.end_time, 0.02):
         label = timeline.label_at(t)

@@ -234,11 +234,9 @@ def test_the_quick_input_check_agrees_with_the_detailed_one(arm, seed):
 def chest_clearance(arm):
     """The gripper's clearance from the chest and head by the filter's own spheres and boxes."""
     from planning.expert_plans import ClearanceModel
-    from planning.safety.constraints.self_clearance import body_boxes
     from planning.safety.spheres import ARM_SPHERES, RobotSpheres
-    model = ClearanceModel(arm, RobotSpheres(arm, ARM_SPHERES, fruit_radius=SafetyFilterConfig().fruit_radius))
-    for i, box in enumerate(body_boxes(arm)):
-        model.add_box(f"body{i}", box, ("gripper", "fruit"))
+    model = ClearanceModel.of_body(arm, RobotSpheres(arm, ARM_SPHERES,
+                                                     fruit_radius=SafetyFilterConfig().fruit_radius))
     return lambda q: model.clearance(q[None, :])[0]
 
 
