@@ -58,6 +58,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--actor-pose-fraction", type=float,
                         default=defaults.actor_pose_fraction,
                         help="share of the poses from the scripted actor's timeline (the rest random)")
+    parser.add_argument("--held-pose-fraction", type=float, default=None,
+                        help="share of the actor poses that hold pointing or the open palm "
+                             "(default: the six timeline segments alike, 1/3)")
     parser.add_argument("--parts", choices=("both", "keypoints", "detector"), default="both",
                         help="networks to train; with --resume the other keeps its weights")
     parser.add_argument("--eval-frames", type=int, default=48,
@@ -78,10 +81,11 @@ def check_args(args) -> None:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if not args.minutes > 0 or not args.lr_scale > 0:
         raise ValueError("--minutes and --lr-scale must be > 0")
-    for name in ("far_hand_fraction", "actor_pose_fraction"):
-        if not 0.0 <= getattr(args, name) <= 1.0:
+    for name in ("far_hand_fraction", "actor_pose_fraction", "held_pose_fraction"):
+        value = getattr(args, name)
+        if value is not None and not 0.0 <= value <= 1.0:
             raise ValueError(f"--{name.replace('_', '-')} must be in [0, 1], "
-                             f"got {getattr(args, name)}")
+                             f"got {value}")
     if args.parts != "both" and args.resume is None:
         raise ValueError(f"--parts {args.parts} needs --resume (the other network's weights)")
     if args.resume is not None:
@@ -97,7 +101,8 @@ def main(argv=None) -> int:
         return 2
     config = HandDataConfig(num_frames=args.frames, workers=args.workers, seed=args.seed,
                             far_hand_fraction=args.far_hand_fraction,
-                            actor_pose_fraction=args.actor_pose_fraction)
+                            actor_pose_fraction=args.actor_pose_fraction,
+                            held_pose_fraction=args.held_pose_fraction)
     directory = build_dataset(config)
     parts = ("keypoints", "detector") if args.parts == "both" else (args.parts,)
     detector, keypoint_net = train_both(directory, args.minutes, seed=args.seed,
@@ -108,7 +113,8 @@ def main(argv=None) -> int:
             "minutes": float(args.minutes), "data": directory.name,
             "resumed_from": str(args.resume or ""), "trained": list(parts),
             "far_hand_fraction": config.far_hand_fraction,
-            "actor_pose_fraction": config.actor_pose_fraction}
+            "actor_pose_fraction": config.actor_pose_fraction,
+            "held_pose_fraction": config.held_pose_fraction}
     save_weights(args.out, detector, keypoint_net, meta)
     print(f"weights written to {args.out} ({args.out.stat().st_size / 1e6:.2f} MB) with their "
           f"entry in {args.out.parent / MANIFEST_NAME}")

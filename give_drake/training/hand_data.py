@@ -93,6 +93,9 @@ class HandDataConfig:
     frames_per_lighting: int = 24
     actor_pose_fraction: float = 0.5
     far_hand_fraction: float = 0.45
+    # Share of the actor poses that hold pointing or the open palm (the settled
+    # frames the gesture goals score); None: the six timeline segments alike (1/3).
+    held_pose_fraction: float | None = None
     no_hand_fraction: float = 0.06
     chunk_frames: int = 500
 
@@ -313,6 +316,8 @@ def _blend_label(s: float, start: str, end: str) -> str:
 
 _ACTOR_SEGMENTS = (("relaxed", "relaxed"), ("relaxed", "pointing"), ("pointing", "pointing"),
                    ("pointing", "relaxed"), ("relaxed", "handover"), ("handover", "handover"))
+_HELD_SEGMENTS = (("pointing", "pointing"), ("handover", "handover"))
+_MOVING_SEGMENTS = tuple(s for s in _ACTOR_SEGMENTS if s not in _HELD_SEGMENTS)
 _POSE_GESTURE = {"relaxed": "other", "pointing": "pointing", "handover": "open_palm"}
 
 
@@ -380,12 +385,20 @@ class PoseSampler:
                                   aim_error_std_deg=float(rng.uniform(0, 5)))
         return self.r.make_actor(config, target, pointing, handover, seed=int(rng.integers(1 << 30)))
 
+    def _segment(self) -> tuple[str, str]:
+        rng, held = self.rng, self.config.held_pose_fraction
+        if held is None:
+            return _ACTOR_SEGMENTS[rng.integers(0, len(_ACTOR_SEGMENTS))]
+        if rng.uniform() < held:
+            return _HELD_SEGMENTS[rng.integers(0, len(_HELD_SEGMENTS))]
+        return _MOVING_SEGMENTS[rng.integers(0, len(_MOVING_SEGMENTS))]
+
     def _actor_pose(self) -> tuple[np.ndarray, str]:
         rng = self.rng
         if self._actor is None or self._actor_uses >= 6:
             self._actor, self._actor_uses = self._new_actor(), 0
         self._actor_uses += 1
-        start, end = _ACTOR_SEGMENTS[rng.integers(0, len(_ACTOR_SEGMENTS))]
+        start, end = self._segment()
         s = rng.uniform() if start != end else 1.0
         q0, q1 = self._actor.pose_positions(start), self._actor.pose_positions(end)
         q = q0 + s * (q1 - q0)

@@ -94,3 +94,17 @@ def test_heldout_frames_follow_the_actor_timeline():
             assert f.true_gesture == "pointing"
         if f.phase in ("PALM_OPEN", "DONE"):
             assert f.true_gesture == "open_palm"
+
+
+def test_held_pose_fraction_sets_the_share_of_settled_actor_segments():
+    from give_drake.training.hand_data import HandDataConfig, PoseSampler
+
+    def held_share(fraction, draws=3000):
+        sampler = PoseSampler(None, HandDataConfig(held_pose_fraction=fraction),
+                              np.random.default_rng(3))
+        segments = [sampler._segment() for _ in range(draws)]
+        return np.mean([start == end and start != "relaxed" for start, end in segments])
+
+    assert abs(held_share(None) - 1 / 3) < 0.03          # the six segments alike
+    assert abs(held_share(0.7) - 0.7) < 0.03
+    assert held_share(1.0) == 1.0 and held_share(0.0) == 0.0
