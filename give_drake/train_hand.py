@@ -12,8 +12,9 @@ the held-out grid's smallest and largest hands (``give_drake.bench.hand``).
 
 A far-hand fine-tune of the keypoint net alone (the detector keeps its weights):
 
-    python -m give_drake.train_hand --resume models/hand_net.pt --lr-scale 0.2 \
-        --parts keypoints --far-hand-fraction 0.85 --actor-pose-fraction 0.75
+    python -m give_drake.train_hand --frames 8000 --seed 6 --resume models/hand_net.pt \
+        --lr-scale 0.2 --minutes 45 --parts keypoints --far-hand-fraction 0.75 \
+        --actor-pose-fraction 0.75 --held-pose-fraction 0.6
 """
 
 from __future__ import annotations
