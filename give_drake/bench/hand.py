@@ -7,8 +7,12 @@ lighting) -- near hand and far hand (``HumanActorConfig.far_hand`` with the
 person's far-hand offset) separately -- plus frames with the hand out of view,
 and runs each backend on the same frames, one episode at a time in time order
 (so the learned tracker and MediaPipe's tracking mode carry state within an
-episode and are reset between episodes).  The process is pinned to one CPU core
-and torch to one thread while it measures.
+episode and are reset between episodes).  A second, larger sample
+(``settled_frames``: 60 frames per person, condition and goal class, every one
+while the hand holds the gesture) measures each person's pointing and
+open-palm accuracy against the 98 % goal with the learned variants
+(``settled``, ``settled_below_goal``, ``settled_table``).  The process is
+pinned to one CPU core and torch to one thread while it measures.
 
 Metrics per backend and condition:
   detection_rate      hand reported present / frames with the hand in view
@@ -30,7 +34,6 @@ import time
 import numpy as np
 
 from give_drake.training.hand_data import HeldOutFrame, inside_image, render_heldout
-from give_drake.common.hand_types import NUM_KEYPOINTS
 from give_drake.training.participants import Person, heldout_grid
 
 UNSEEN = ("unseen_1", "unseen_2")
@@ -308,20 +311,64 @@ def worst_case(per_person: dict, backend: str) -> dict:
     return out
 
 
-def run_all(near_frames: int = 48, far_frames: int = 36, weights: dict | None = None) -> dict:
-    """The benchmark (module docstring).  ``weights`` = {name: file} adds learned
-    variants (default: the shipped weights as ``learned``)."""
+def settled_frames(people, count: int, seed: int = 9000) -> dict:
+    """{person: {condition: {gesture: frames}}}: ``count`` frames per person,
+    condition and goal class, all while the hand holds that gesture, so each
+    person's accuracy is measured on enough frames to tell 98 % from 93 % (one
+    miss in the grid's 9-25 settled frames of a class is already 89-96 %)."""
+    out = {}
+    for k, person in enumerate(people):
+        out[person.name] = {}
+        for condition, far in (("near", False), ("far", True)):
+            out[person.name][condition] = {
+                gesture: render_heldout(person, count, seed=seed + 8 * k + 2 * far + g, far_hand=far,
+                                        renderer=renderer_for(person), settled_gestures=(gesture,))
+                for g, gesture in enumerate(GOAL_CLASSES)}
+    return out
+
+
+def run_settled(frames: dict, backends: dict) -> dict:
+    """{person: {condition: {gesture: {backend: metrics}}}} on ``settled_frames``."""
+    return {person: {condition: {gesture: {name: metrics(f, evaluate(f, backend, **overrides))
+                                           for name, (backend, overrides) in backends.items()}
+                                 for gesture, f in by_gesture.items()}
+                     for condition, by_gesture in by_condition.items()}
+            for person, by_condition in frames.items()}
+
+
+def settled_goal_misses(settled: dict, backend: str) -> list[str]:
+    """The person-condition-classes of ``run_settled`` below GOAL_GESTURE_ACCURACY."""
+    out = []
+    for person, by_condition in settled.items():
+        for condition, by_gesture in by_condition.items():
+            for gesture, by_backend in by_gesture.items():
+                m = by_backend[backend]
+                accuracy, n = m[f"gesture_acc_{gesture}"], m[f"gesture_n_{gesture}"]
+                if not accuracy >= GOAL_GESTURE_ACCURACY:
+                    out.append(f"{person} {condition} {gesture}: {round(accuracy * n)}/{n}")
+    return out
+
+
+def run_all(near_frames: int = 48, far_frames: int = 36, variants: dict | None = None,
+            settled_per_class: int = 60) -> dict:
+    """The benchmark (module docstring).  ``variants`` = {name: PerceptionConfig
+    overrides} runs the learned backend once per entry, e.g. {"learned": {},
+    "old": {"weights": "old.pt"}, "no_refine": {"refine_passes": 0}} (default: the
+    shipped configuration as ``learned``)."""
     people = heldout_grid()
-    backends = {name: ("learned", {"weights": str(path)})
-                for name, path in (weights or {"learned": "models/hand_net.pt"}).items()}
+    backends = {name: ("learned", dict(overrides))
+                for name, overrides in (variants or {"learned": {}}).items()}
     backends.update(_peers())
     frames = grid_frames(people, near_frames, far_frames)
     empty = no_hand_frames(who=people[0])
+    held = settled_frames(people, settled_per_class) if settled_per_class else {}
+    learned = {name: spec for name, spec in backends.items() if spec[0] == "learned"}
     previous = _pin_to_one_core()
     try:
         grid = run_grid(frames, backends)
         no_hand = {name: metrics(empty, evaluate(empty, backend, **overrides))
                    for name, (backend, overrides) in backends.items()}
+        settled = run_settled(held, learned)
     finally:
         _restore(previous)
     people_info = {p.name: {"hand_scale": p.participant.hand_scale,
@@ -330,6 +377,8 @@ def run_all(near_frames: int = 48, far_frames: int = 36, weights: dict | None = 
                             "lights": len(p.lighting.lights), "seed": p.seed} for p in people}
     return {"people": people_info, "per_person": grid,
             "worst": {name: worst_case(grid, name) for name in backends},
+            "settled": settled,
+            "settled_below_goal": {name: settled_goal_misses(settled, name) for name in learned},
             "no_hand_false_positive_rate": {n: m["false_positive_rate"] for n, m in no_hand.items()}}
 
 
@@ -358,6 +407,25 @@ def grid_table(result: dict, backend: str = "learned", peer: str | None = "media
                 row += (f" {q['kp_mean_px']:.2f} | {pct(q['gesture_acc_pointing'])} | "
                         f"{pct(q['gesture_acc_open_palm'])} |")
             lines.append(row)
+    return "\n".join(lines)
+
+
+def settled_table(result: dict, backend: str = "learned") -> str:
+    """Per person: settled-gesture accuracy (correct / frames) and mean error,
+    near and far, from ``run_all``'s ``settled`` sample."""
+    head = "| person | scale |" + "".join(
+        f" {c} {g.replace('_', ' ')} |" for c in CONDITIONS for g in GOAL_CLASSES) + " worst mean px |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for name, by_condition in result["settled"].items():
+        cells, errors = [], []
+        for condition in CONDITIONS:
+            for gesture in GOAL_CLASSES:
+                m = by_condition[condition][gesture][backend]
+                n = m[f"gesture_n_{gesture}"]
+                cells.append(f"{round(m[f'gesture_acc_{gesture}'] * n)}/{n}")
+                errors.append(m["kp_mean_px"])
+        lines.append(f"| {name} | {result['people'][name]['hand_scale']:.2f} | "
+                     + " | ".join(cells) + f" | {max(errors):.2f} |")
     return "\n".join(lines)
 
 

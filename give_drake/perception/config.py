@@ -37,7 +37,9 @@ class PerceptionConfig:
     detection_threshold: float = 0.3         # learned: detector centre score
     presence_threshold: float = 0.5          # learned: keypoint-net presence score
     tracking: bool = True                    # learned: crop from the previous keypoints
-    refine_passes: int = 0                   # learned: re-crops after a detection
+    refine_passes: int = 1                   # learned: re-crops after a detection
+    recrop_shift: float = 0.25               # learned: re-crop a tracked hand that moved this far (x extent)
+    recrop_scale: float = 1.33               # learned: ... or whose extent changed by this factor
     torch_threads: int = 1                   # learned: torch.set_num_threads at construction (0: leave)
     mediapipe_model_complexity: int = 1
     mediapipe_min_detection_confidence: float = 0.5
@@ -66,8 +68,11 @@ class PerceptionConfig:
         if not self.update_period > 0 or self.update_offset < 0:
             raise ValueError("PerceptionConfig.update_period must be > 0 and "
                              "update_offset >= 0")
-        if self.depth_window_px < 0 or self.refine_passes < 0:
-            raise ValueError("PerceptionConfig.depth_window_px and refine_passes must be >= 0")
+        if self.depth_window_px < 0 or self.refine_passes < 0 or not self.recrop_shift >= 0:
+            raise ValueError("PerceptionConfig.depth_window_px, refine_passes and recrop_shift "
+                             "must be >= 0")
+        if not self.recrop_scale >= 1.0:
+            raise ValueError(f"PerceptionConfig.recrop_scale must be >= 1, got {self.recrop_scale}")
 
     def weights_path(self) -> Path:
         path = Path(self.weights)

@@ -125,7 +125,8 @@ class LearnedBackend:
         self._tracking = config.tracking
         self._tracker = HandTracker(net, TrackerThresholds(
             detection=config.detection_threshold, presence=config.presence_threshold,
-            refine_passes=config.refine_passes))
+            refine_passes=config.refine_passes, recrop_shift=config.recrop_shift,
+            recrop_scale=config.recrop_scale))
 
     def estimate(self, rgb: np.ndarray, box, **_) -> Keypoints2D:
         result = self._tracker.step(rgb, box if self._tracking else None)

@@ -18,11 +18,16 @@ Two small torch networks, run one after the other on a 640 x 480 RGB frame:
    confidence is the probability mass within 1.5 cells of p_k.
 
 ``HandTracker`` strings them together: it crops around the previous frame's
-keypoints when it has them (tracking), runs the detector on the full frame
+keypoints when it has them (tracking; a hand that moved by more than a quarter
+of its size within that crop is read once more from a crop around its new
+keypoints, ``recrop_shift`` / ``recrop_scale``), runs the detector on the full frame
 otherwise or when the tracked crop looks lost -- the presence score or the mean
 keypoint confidence below its threshold (re-detection) --, and can re-crop
-around the fresh keypoints after a detection (``refine_passes``; off by
-default: the detector's box is good enough, measured no gain).
+around the fresh keypoints after a detection (``refine_passes``, one by
+default: the detector's box is coarse for small far hands, and the first frame
+of a track was where the far-hand pointing misses came from -- a small hand
+read with its curled fingers extended at 4-6 px error; the second crop, around
+the first pass's keypoints, costs one more keypoint pass on detection frames only).
 Nothing but the RGB pixels is used at run time.
 
 Weights are one ``torch.save`` dict (fp16 tensors, plain metadata) loaded with
@@ -343,7 +348,12 @@ class TrackerThresholds:
     detection: float = 0.3       # detector centre score to accept a detection
     presence: float = 0.5        # keypoint-net presence score to keep the hand
     track_confidence: float = 0.35   # mean keypoint confidence to keep tracking
-    refine_passes: int = 0       # re-crops around fresh keypoints after a detection
+    refine_passes: int = 1       # re-crops around fresh keypoints after a detection
+    # A tracked frame is read again from a crop around its own keypoints when
+    # they moved off the crop's centre by more than this fraction of the hand's
+    # extent, or the extent changed by more than recrop_scale (either way).
+    recrop_shift: float = 0.25
+    recrop_scale: float = 1.33
 
 
 class HandTracker:
@@ -370,13 +380,25 @@ class HandTracker:
             # before the presence score drops: re-detect then too.
             if (estimate.presence >= self.t.presence
                     and estimate.confidence.mean() >= self.t.track_confidence):
-                return self._result(estimate, detected=False)
+                return self._result(self._recentred(rgb, estimate, box), detected=False)
         detection = self.net.detect(rgb)
         if detection.score < self.t.detection:
             return TrackResult(False, np.zeros((NUM_KEYPOINTS, 2)), np.zeros(NUM_KEYPOINTS),
                                0.0, True, None)
         estimate = self._from_box(rgb, detection.center, detection.extent, self.t.refine_passes)
         return self._result(estimate, detected=True)
+
+    def _recentred(self, rgb, estimate: KeypointEstimate, box) -> KeypointEstimate:
+        """The estimate again from a crop around its own keypoints when the hand
+        moved far within the previous frame's crop (a fast hand, or frames far
+        apart): off-centre or resized hands are read worse by the network."""
+        center, extent = keypoint_box(estimate.keypoints_px)
+        moved = np.linalg.norm(center - np.asarray(box[0])) > self.t.recrop_shift * box[1]
+        ratio = extent / box[1]
+        if not (moved or ratio > self.t.recrop_scale or ratio < 1.0 / self.t.recrop_scale):
+            return estimate
+        again = self.net.keypoints(rgb, center, extent)
+        return again if again.presence >= self.t.presence else estimate
 
     def _result(self, estimate: KeypointEstimate, detected: bool) -> TrackResult:
         present = estimate.presence >= self.t.presence

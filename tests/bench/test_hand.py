@@ -47,3 +47,22 @@ def test_keypoints_outside_the_image_are_not_scored():
     result = seen(f, "pointing", 0.0)
     result["observation"].keypoints_px[15:] += 1000.0
     assert metrics([f], [result])["kp_mean_px"] == 0.0
+
+
+def test_settled_sample_names_each_person_class_below_the_goal_and_tabulates():
+    from give_drake.bench.hand import settled_goal_misses, settled_table
+
+    def m(gesture, correct, n, error=1.0):
+        return {"learned": {f"gesture_acc_{gesture}": correct / n, f"gesture_n_{gesture}": n,
+                            "kp_mean_px": error}}
+    settled = {"grid_a": {"near": {"pointing": m("pointing", 60, 60), "open_palm": m("open_palm", 59, 60)},
+                          "far": {"pointing": m("pointing", 58, 60, 2.4), "open_palm": m("open_palm", 60, 60)}},
+               "grid_b": {"near": {"pointing": m("pointing", 60, 60), "open_palm": m("open_palm", 60, 60)},
+                          "far": {"pointing": m("pointing", 60, 60), "open_palm": m("open_palm", 0, 1)}}}
+    assert settled_goal_misses(settled, "learned") == ["grid_a far pointing: 58/60",
+                                                        "grid_b far open_palm: 0/1"]
+    table = settled_table({"settled": settled, "people": {"grid_a": {"hand_scale": 0.75},
+                                                          "grid_b": {"hand_scale": 1.3}}})
+    rows = table.splitlines()
+    assert rows[0].count("|") == 8 and len(rows) == 4
+    assert rows[2] == "| grid_a | 0.75 | 60/60 | 59/60 | 58/60 | 60/60 | 2.40 |"

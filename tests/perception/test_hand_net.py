@@ -6,6 +6,7 @@ import torch
 
 from give_drake.training.hand_data import StationRenderer
 from give_drake.perception.hand_net import (CROP_SIZE, HEATMAP_SIZE, HandDetector, HandNet, HandTracker,
+                                 TrackerThresholds,
                                  KeypointNet, cells_to_crop, count_parameters, crop_affine,
                                  crop_frame, crop_to_cells, keypoint_box, keypoint_confidence,
                                  load_networks, save_weights, soft_argmax, to_tensor)
@@ -138,3 +139,62 @@ def test_fused_batch_norms_give_the_same_outputs():
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
     assert torch.allclose(expected[0], got[0], atol=1e-3)
     assert torch.allclose(expected[1], got[1], atol=1e-3)
+
+
+def test_a_detection_frame_is_read_again_from_a_crop_around_its_own_keypoints(scene):
+    """refine_passes (one by default): the detector's box is coarse for a small far
+    hand, so the keypoints of a fresh track come from a second crop centred on the
+    first pass's keypoints; tracked frames crop once."""
+    rgb, _ = scene
+    net = HandNet(WEIGHTS)
+    crops = []
+    original = net.keypoints
+
+    def recording(image, center, extent):
+        crops.append((np.array(center, float), float(extent)))
+        return original(image, center, extent)
+
+    net.keypoints = recording
+    tracker = HandTracker(net)
+    assert tracker.t.refine_passes == 1
+    first = tracker.step(rgb)
+    assert first.detected and len(crops) == 2
+    detection = net.detect(rgb)
+    np.testing.assert_allclose(crops[0][0], detection.center)
+    first_pass = original(rgb, *crops[0])
+    center, extent = keypoint_box(first_pass.keypoints_px)
+    np.testing.assert_allclose(crops[1][0], center)
+    assert crops[1][1] == pytest.approx(extent)
+    np.testing.assert_allclose(first.keypoints_px, original(rgb, center, extent).keypoints_px)
+    crops.clear()
+    assert not tracker.step(rgb, first.box).detected and len(crops) == 1
+    crops.clear()
+    HandTracker(net, TrackerThresholds(refine_passes=0)).step(rgb)
+    assert len(crops) == 1
+
+
+def test_a_tracked_hand_that_moved_within_its_crop_is_read_again_from_a_recentred_crop(scene):
+    rgb, uv = scene
+    net = HandNet(WEIGHTS)
+    crops = []
+    original = net.keypoints
+
+    def recording(image, center, extent):
+        crops.append(np.array(center, float))
+        return original(image, center, extent)
+
+    net.keypoints = recording
+    tracker = HandTracker(net)
+    center, extent = keypoint_box(original(rgb, *keypoint_box(uv)).keypoints_px)
+    steady = tracker.step(rgb, (center, extent))
+    assert not steady.detected and len(crops) == 1          # the hand is where it was
+    crops.clear()
+    stale = (center + [0.4 * extent, 0.0], extent)           # as if the hand moved left
+    moved = tracker.step(rgb, stale)
+    assert not moved.detected and len(crops) == 2
+    first_center, _ = keypoint_box(original(rgb, *stale).keypoints_px)
+    np.testing.assert_allclose(crops[1], first_center)
+    assert np.mean(np.linalg.norm(moved.keypoints_px - uv, axis=1)) < 5.0
+    crops.clear()
+    HandTracker(net, TrackerThresholds(recrop_shift=10.0, recrop_scale=10.0)).step(rgb, stale)
+    assert len(crops) == 1
