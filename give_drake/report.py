@@ -1,6 +1,8 @@
-"""Rebuild an evaluate folder's report.md and plots from its results.json.
+"""Rebuild an evaluate folder's report.md and plots from its results.json, or
+compare several folders (one sweep per VGP mode or per block) in one report.
 
     python -m give_drake.report DIR
+    python -m give_drake.report DIR1 DIR2 ... --out COMPARE_DIR
 """
 
 from __future__ import annotations
@@ -9,18 +11,28 @@ import argparse
 import sys
 from pathlib import Path
 
-from give_drake.evaluation.report import write_report_from_results
+from give_drake.evaluation.report import write_comparison, write_report_from_results
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m give_drake.report",
                                      description="Rebuild report.md and plots from results.json.")
-    parser.add_argument("out_dir", type=Path, help="an evaluate output folder")
+    parser.add_argument("out_dir", type=Path, nargs="+", help="evaluate output folder(s)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="with several folders: where the merged results.json and report go")
+    parser.add_argument("--title", default="GIVE evaluation: comparison")
     args = parser.parse_args(argv)
+    if len(args.out_dir) > 1 and args.out is None:
+        print("error: several folders need --out (where the comparison is written)", file=sys.stderr)
+        return 2
     try:
-        path = write_report_from_results(args.out_dir)
+        if args.out is None:
+            path = write_report_from_results(args.out_dir[0])
+        else:        # merge_results names the folder it cannot read
+            path = write_comparison(args.out, args.out_dir, args.title)
     except (OSError, ValueError) as e:
-        print(f"error: {args.out_dir}: cannot read results.json ({e})", file=sys.stderr)
+        message = str(e) if args.out else f"{args.out_dir[0]}: cannot read results.json ({e})"
+        print(f"error: {message}", file=sys.stderr)
         return 2
     print(f"report written to {path}")
     return 0

@@ -487,3 +487,42 @@ def write_report_from_results(out_dir: Path) -> Path:
     return write_report(out_dir, results.get("episodes", []), meta.get("runs"),
                         meta.get("table_blocks"), meta.get("participant_splits"),
                         meta.get("title", "GIVE evaluation"))
+
+
+def merge_results(folders: list[Path]) -> dict:
+    """One results dict from several ``evaluate`` folders (e.g. one sweep per VGP
+    mode, or one per block): the episodes side by side, each method (policy +
+    its ``--set`` overrides) its own column.  An episode that two folders both
+    hold (same method and trial key) is taken from the later folder, and
+    ``meta["replaced"]`` counts them; the blocks behind each table and the
+    participant splits are the union of the folders'."""
+    episodes, runs, blocks, splits = {}, [], {}, {}
+    replaced = 0
+    for folder in folders:
+        try:
+            results = json.loads((Path(folder) / "results.json").read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{folder}: cannot read results.json ({e})") from None
+        meta = results.get("meta", {})
+        for record in results.get("episodes", []):
+            key = (method_of(record), record.get("trial_key") or json.dumps(trial_of(record), sort_keys=True))
+            replaced += key in episodes
+            episodes[key] = record
+        runs += [dict(run, folder=str(folder)) for run in meta.get("runs") or []]
+        for table, names in (meta.get("table_blocks") or {}).items():
+            blocks.setdefault(table, [])
+            blocks[table] += [n for n in names if n not in blocks[table]]
+        splits.update(meta.get("participant_splits") or {})
+    return {"episodes": list(episodes.values()),
+            "meta": {"runs": runs, "table_blocks": blocks or None, "participant_splits": splits or None,
+                     "folders": [str(f) for f in folders], "replaced": replaced}}
+
+
+def write_comparison(out_dir: Path, folders: list[Path], title: str = "GIVE evaluation: comparison") -> Path:
+    """``merge_results`` of ``folders`` written as ``out_dir``'s results.json and report."""
+    merged = merge_results(folders)
+    merged["meta"]["title"] = title
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(merged, indent=1))
+    return write_report_from_results(out_dir)

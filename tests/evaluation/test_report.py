@@ -251,3 +251,40 @@ def test_plots_survive_all_success_and_all_failure(tmp_path):
                   for _ in range(30)])
     report.write_report(tmp_path, records, title="extremes")
     assert (tmp_path / "staged_success.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _sweep_folder(path, records, blocks):
+    path.mkdir()
+    (path / "results.json").write_text(json.dumps({"meta": {"table_blocks": blocks, "runs": [
+        {"executor": "local", "workers": 2, "episodes_run": len(records), "episodes_resumed": 0,
+         "wall_s": 60.0, "episodes_per_hour": 60.0}]}, "episodes": records}))
+    return path
+
+
+def test_comparison_report_puts_each_folders_method_side_by_side(tmp_path):
+    def grounded(mode, location, stages):
+        r = make_record(policy="grounded", location=location, stages=stages)
+        r["trial"]["overrides"] = [f"vgp.mode={mode}"]
+        r["block"] = "staged"
+        return r
+    adaptive = _sweep_folder(tmp_path / "da", [grounded("depth_adaptive", loc, (True,) * 4)
+                                               for loc in "ABC"], {"staged": ["staged"]})
+    ray = _sweep_folder(tmp_path / "ray", [grounded("ray", "A", (False,) * 4),
+                                           grounded("ray", "B", (True,) * 4)], {"staged": ["staged"]})
+    rerun = _sweep_folder(tmp_path / "ray2", [grounded("ray", "A", (True,) * 4)], {"staged": ["staged"]})
+    merged = report.merge_results([adaptive, ray, rerun])
+    assert len(merged["episodes"]) == 5 and merged["meta"]["replaced"] == 1
+    assert merged["meta"]["table_blocks"] == {"staged": ["staged"]} and len(merged["meta"]["runs"]) == 3
+    assert report_cli.main([str(adaptive), str(ray), str(rerun), "--out", str(tmp_path / "cmp")]) == 0
+    text = (tmp_path / "cmp" / "report.md").read_text()
+    staged = text.split("## Staged success per setting")[1].split("##")[0]
+    assert "grounded (vgp.mode=depth_adaptive)" in staged and "3/3" in staged
+    assert "grounded (vgp.mode=ray)" in staged and "2/2" in staged      # the rerun replaced the miss
+
+
+def test_comparison_needs_out_and_names_a_bad_folder(tmp_path, capsys):
+    good = _sweep_folder(tmp_path / "good", [make_record()], {})
+    assert report_cli.main([str(good), str(tmp_path / "missing")]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert report_cli.main([str(good), str(tmp_path / "missing"), "--out", str(tmp_path / "c")]) == 2
+    assert "missing: cannot read results.json" in capsys.readouterr().err
