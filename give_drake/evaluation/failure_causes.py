@@ -11,9 +11,11 @@ believed the objects were) are read against the monitor's flags, and the
                   grasp, no open-palm instruction arrived and under half of the
                   open-palm phase's ticks read ``open_palm``;
 ``grounding``     the policy chose another object than the target (the visual
-                  pathway: ray, keypoints or fingertip by ``vgp.mode``), or,
-                  without a decision record, the monitor saw the gripper go to
-                  another fruit first (``wrong_target``);
+                  pathway: ray, keypoints or fingertip by ``vgp.mode``), or none
+                  although the pointing was understood (the visual prompt
+                  grounded no object: e.g. a fixed-K ray that ends short of every
+                  fruit), or, without a decision record, the monitor saw the
+                  gripper go to another fruit first (``wrong_target``);
 ``localisation``  the right object, but its estimated centre is more than
                   ``LOCALISATION_TOLERANCE_M`` from where it lay and the grasp
                   missed (``wrong_target`` / ``grasp_miss``);
@@ -51,8 +53,8 @@ def pathway_cause(record: dict) -> str:
     target = metrics.get("target") or (record.get("trial") or {}).get("target")
     if decision is not None and _gesture_missed(summary, decision):
         return "gesture"
-    if decision is not None and decision.get("target") not in (None, target):
-        return "grounding"
+    if decision is not None and decision.get("target") != target:
+        return "grounding"           # another object, or none although pointing was read
     if decision is None and flags.get("wrong_target"):
         return "grounding"
     if flags.get("wrong_target") or flags.get("grasp_miss"):

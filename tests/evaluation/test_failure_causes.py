@@ -40,6 +40,8 @@ FAILED = {"handover": False}
                                    pointing_accuracy=0.2), "gesture"),
     ("other object chosen", record({"identify": False, **FAILED}, ["wrong_target"],
                                    decision={"target": "mango"}), "grounding"),
+    ("pointing read, the ray grounded nothing", record({"identify": False, **FAILED}, ["timeout"],
+                                                       decision={"target": None}), "grounding"),
     ("expert at another fruit", record({"identify": False, **FAILED}, ["wrong_target"],
                                        decision=None, policy="expert"), "grounding"),
     ("right object, bad estimate", record({"grasp": False, **FAILED}, ["grasp_miss"],
