@@ -6,7 +6,10 @@ Sits between the chunk smoother and the plant's PD actuation.  Every
 state (``FilterMemory``) in its abstract state; it re-syncs to the measured
 state only when that is far away (``resync_tolerance``).  An initialisation
 event starts the command state at the measured ``arm_state`` / ``gripper_state``.
-Outputs depend on the state only (no direct feedthrough).
+Outputs depend on the state only (no direct feedthrough).  A third abstract
+state, ``SafetyRecord``, counts the steps each fallback QP answered and each
+safe-stop reason with the time it first happened (``record(context)``, for the
+episode record: a flagged safe stop then says why).
 
 Input ports
   arm_command      (18)  q, v, a desired from the smoother (unconnected: hold)
@@ -24,6 +27,8 @@ Output ports
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
@@ -31,6 +36,25 @@ from pydrake.systems.framework import LeafSystem
 from planning.robot_model import ArmModel
 from planning.safety import (FilterInputs, FilterMemory, HumanPoints, PalmState, SafetyDiagnostics,
                              SafetyFilter, SafetyFilterConfig)
+
+
+@dc.dataclass
+class SafetyRecord:
+    """What the filter did over an episode: steps, steps per fallback QP, and per
+    safe-stop reason its step count and first time (s)."""
+
+    steps: int = 0
+    fallback_steps: dict = dc.field(default_factory=dict)
+    safe_stops: dict = dc.field(default_factory=dict)
+
+    def add(self, diagnostics: SafetyDiagnostics, time: float) -> None:
+        self.steps += 1
+        if diagnostics.fallback:
+            self.fallback_steps[diagnostics.fallback] = self.fallback_steps.get(diagnostics.fallback, 0) + 1
+        reason = diagnostics.safe_stop_reason
+        if reason:
+            entry = self.safe_stops.setdefault(reason, {"steps": 0, "first_time_s": round(time, 3)})
+            entry["steps"] += 1
 
 
 class SafetyFilterSystem(LeafSystem):
@@ -47,6 +71,7 @@ class SafetyFilterSystem(LeafSystem):
         self._delivering = self.DeclareVectorInputPort("delivering", 1)
         self._memory = self.DeclareAbstractState(AbstractValue.Make(FilterMemory()))
         self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(SafetyDiagnostics()))
+        self._record = self.DeclareAbstractState(AbstractValue.Make(SafetyRecord()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.config.dt, 0.0, self._update)
         state_only = {self.abstract_state_ticket(self._memory)}
@@ -72,6 +97,8 @@ class SafetyFilterSystem(LeafSystem):
         output, memory = self.filter.compute(memory, self._inputs(context, memory))
         state.get_mutable_abstract_state(int(self._memory)).set_value(memory)
         state.get_mutable_abstract_state(int(self._diagnostics)).set_value(output.diagnostics)
+        record = state.get_mutable_abstract_state(int(self._record)).get_mutable_value()
+        record.add(output.diagnostics, context.get_time())
 
     def _inputs(self, context, memory: FilterMemory) -> FilterInputs:
         def optional_vector(port, default):
@@ -86,6 +113,15 @@ class SafetyFilterSystem(LeafSystem):
             human=self._human.Eval(context) if self._human.HasValue(context) else HumanPoints(),
             palm=self._palm.Eval(context) if self._palm.HasValue(context) else PalmState(),
             delivering=float(optional_vector(self._delivering, [0.0])[0]))
+
+    def record(self, context) -> dict:
+        """The episode's ``SafetyRecord`` as a dict (module docstring); accepts this
+        system's context or the root context of a diagram holding it."""
+        try:
+            self.ValidateContext(context)
+        except RuntimeError:
+            context = self.GetMyContextFromRoot(context)
+        return dc.asdict(context.get_abstract_state(int(self._record)).get_value())
 
     # ---------------------------------------------------------- outputs
     def _memory_of(self, context) -> FilterMemory:

@@ -19,7 +19,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
-from pydrake.systems.sensors import CameraInfo
 
 from give_drake.control.chunk_smoother_system import ChunkSmootherSystem
 from give_drake.monitoring.episode_monitor import EpisodeMonitor
@@ -64,8 +63,9 @@ class GiveDiagram:
         return self.sinks.get("head_rgb")
 
     def episode_results(self, context) -> dict:
-        """What the monitoring systems and the GIVE recorder measured, for the
-        episode record (``metrics``, ``give``, ``trajectory``)."""
+        """What the monitoring systems, the safety filter and the GIVE recorder
+        measured, for the episode record (``metrics``, ``safety``, ``give``,
+        ``trajectory``)."""
         results = {"metrics": self.monitor.results(context)} if self.monitor else {}
         if self.give_log is not None:
             give = give_section(self.give_log, self.human_actor.phase_log(context),
@@ -73,6 +73,8 @@ class GiveDiagram:
             results["trajectory"] = {"joints": "right arm joints 1-6 (rad)",
                                      "samples": give.pop("arm")}
             results["give"] = give
+        if self.diagram.HasSubsystemNamed("safety_filter"):
+            results["safety"] = self.system("safety_filter").record(context)
         if self.diagram.HasSubsystemNamed("policy"):
             policy = self.system("policy")
             results["policy_error_reason"] = policy.error_reason(context)

@@ -1,7 +1,8 @@
 """The few lines a person reads after an episode (``python -m give_drake.simulate``).
 
 From the episode record: simulated and wall time, interruption, each stage reached
-with the simulated time it was reached, the failure flag, gesture accuracy, the
+with the simulated time it was reached, the failure flag, the safety filter's
+safe stops (reason, first time, steps), gesture accuracy, the
 grounded object against the target, the time from gesture to instruction, and
 where the outputs are.
 """
@@ -62,6 +63,9 @@ def summary_lines(record: dict, out_dir: Path | None) -> list[str]:
     if metrics:
         lines.append(stage_line(metrics))
         lines.append(f"failure:  {metrics.get('failure') or 'none'}")
+    stops = record.get("safety", {}).get("safe_stops", {})
+    for reason, entry in stops.items():
+        lines.append(f"safe stop: {reason} (from {_seconds(entry['first_time_s'])}, {entry['steps']} steps)")
     if record.get("policy_error_reason"):
         lines.append(f"policy error: {record['policy_error_reason']}")
     lines += give_lines(record.get("give"))

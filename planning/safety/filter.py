@@ -40,7 +40,8 @@ barrier").  It is feasible whenever the joint box is, so the arm makes the
 largest shortfall of any barrier as small as the box allows instead of
 braking blind.  There the human rows weigh no more than the others, which is
 why it comes only after the human-first pass.  It has its own QP object (more
-slack entries in its pattern), so the first passes keep their problem.
+slack entries in its pattern, and LAST_PASS_ITERATIONS times the iteration
+budget), so the first passes keep their problem.
 
 Yielding to a push (``yield_to_push``): when the human pushes the arm, the
 plant leaves the command state and the PD would drive it back into the
@@ -114,6 +115,11 @@ SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack 
 SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
 LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance")
+# Its OSQP iteration budget, in multiples of the first passes' ``max_iter``: it is
+# the answer before a blind brake, and it runs only where the others failed (in
+# benign episodes: a carried fruit meeting a palm raised fast towards it).  Where
+# it converges within the first budget its answer is the same.
+LAST_PASS_ITERATIONS = 4
 
 
 @dataclass
@@ -212,7 +218,8 @@ class SafetyFilter:
         self.qp = SafetyQp(self.p_diagonal, self.num_rows, cfg.osqp, self.pattern)
         # The last pass has its own QP (its pattern has more slack entries), so
         # the first passes' problem stays the same one.
-        self.last_pass_qp = SafetyQp(self.p_diagonal, self.num_rows, cfg.osqp,
+        self.last_pass_qp = SafetyQp(self.p_diagonal, self.num_rows,
+                                     replace(cfg.osqp, max_iter=cfg.osqp.max_iter * LAST_PASS_ITERATIONS),
                                      self._sparsity_pattern(LAST_PASS_SOFTENED))
         self._A = np.zeros((self.num_rows, NX), order="F")       # column-major, as OSQP stores it
         self._lo, self._hi = np.empty(self.num_rows), np.empty(self.num_rows)

@@ -5,7 +5,6 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 
 from give_drake.control.safety_filter_system import SafetyFilterSystem
-from planning.robot_model import ArmModel
 from planning.safety import HumanPoints, PalmState, SafetyDiagnostics, SafetyFilterConfig
 
 
@@ -72,3 +71,19 @@ def test_human_palm_and_delivering_ports_reach_the_filter(arm):
     assert diagnostics.holding and diagnostics.gripper_blocked               # not over the palm: no release
     assert diagnostics.separation < 0.3 and diagnostics.above_palm_branch != ""
     assert system.GetOutputPort("gripper_desired").Eval(context)[0] == pytest.approx(0.06)
+
+
+def test_the_record_counts_safe_stops_with_their_reason_and_first_time(arm):
+    system, context = fixed_system(arm)
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.1)
+    clean = system.record(context)
+    assert clean["steps"] >= 10 and clean["safe_stops"] == {} and clean["fallback_steps"] == {}
+    system.GetInputPort("arm_command").FixValue(context, np.full(18, np.nan))
+    simulator.AdvanceTo(0.2)
+    stops = system.record(context)["safe_stops"]
+    assert list(stops) == ["non-finite arm_command"]
+    entry = stops["non-finite arm_command"]
+    assert 0.1 <= entry["first_time_s"] <= 0.115 and entry["steps"] >= 9
+    # A fresh context starts a fresh record.
+    assert system.record(system.CreateDefaultContext())["steps"] == 0

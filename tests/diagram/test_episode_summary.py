@@ -36,3 +36,11 @@ def test_summary_marks_interruption_and_lost_perception():
     r["give"]["summary"]["perception_health"]["perception_lost"] = True
     text = "\n".join(summary_lines(r, None))
     assert "INTERRUPTED" in text and "perception_lost" in text
+
+
+def test_summary_says_why_the_filter_stopped():
+    r = record(safety={"steps": 1200, "fallback_steps": {"least shortfall": 3},
+                       "safe_stops": {"qp maximum iterations reached": {"steps": 2, "first_time_s": 14.06}}})
+    text = "\n".join(summary_lines(r, None))
+    assert "safe stop: qp maximum iterations reached (from 14.1 s, 2 steps)" in text
+    assert "safe stop" not in "\n".join(summary_lines(record(), None))

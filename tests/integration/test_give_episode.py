@@ -65,6 +65,13 @@ def test_give_section_is_complete(run):
     assert hand["keypoints_px"].shape == (25, 21, 2)
 
 
+def test_the_record_says_what_the_safety_filter_did(run):
+    out, record = run
+    safety = json.loads((out / "episode.json").read_text())["safety"]
+    assert safety["steps"] == 250 and safety["safe_stops"] == {}       # 2.5 s at 100 Hz, benign
+    assert isinstance(safety["fallback_steps"], dict)
+
+
 def test_trajectory_is_recorded_for_the_safety_viewer(run):
     out, record = run
     samples = record["trajectory"]["samples"]

@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from planning.robot_model import ArmModel
 from planning.safety import (FilterInputs, FilterMemory, HumanPoints, PalmState, SafetyFilter,
                              SafetyFilterConfig)
 
@@ -282,3 +281,45 @@ def test_a_step_no_hard_row_allows_is_answered_by_the_last_pass_not_a_blind_brak
     assert fallbacks[0] == "least shortfall, every barrier"
     assert min(filtered) >= min(braked) - 5e-4
     assert filtered[-1] > braked[-1] + 0.015
+
+
+def recorded_steps(name="last_pass_benign_steps.json"):
+    """(config, [(memory, inputs, recorded diagnostics)]) from a recorded episode."""
+    import dataclasses as dc
+    import json
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "data" / name).read_text())
+    config = SafetyFilterConfig()
+    config.speed_separation = dc.replace(config.speed_separation, **data["speed_separation"])
+
+    def array(x):
+        return None if x is None else np.array(x, dtype=float)
+
+    steps = []
+    for step in data["steps"]:
+        m, i = step["memory"], step["inputs"]
+        memory = FilterMemory(array(m["q"]), array(m["v"]), m["gripper"], m["initialized"],
+                              array(m["human_points"]), m["human_time"], array(m["human_velocities"]))
+        h, p = i["human"], i["palm"]
+        inputs = FilterInputs(array(i["arm_command"]), array(i["arm_state"]), i["gripper_command"],
+                              i["gripper_state"], HumanPoints(array(h["points"]), array(h["radii"]), h["valid"],
+                                                              h["time"]),
+                              PalmState(array(p["centre"]), array(p["normal"]), p["is_open"], p["valid"]),
+                              i["delivering"])
+        steps.append((memory, inputs, step["recorded"]))
+    return config, steps
+
+
+def test_a_benign_carry_that_needs_the_last_pass_is_answered_not_braked_blind(arm):
+    """Recorded from a grounded episode: a carried carrot meets a palm raised at
+    0.93 m/s.  Every step falls to the last least-shortfall pass; the third needed
+    more than the first passes' 1000 OSQP iterations and was a safe stop."""
+    config, steps = recorded_steps()
+    assert steps[-1][2]["safe_stop_reason"] == "qp maximum iterations reached"     # what the episode did
+    filt = SafetyFilter(arm, config)
+    for memory, inputs, recorded in steps:
+        out, _ = filt.compute(memory, inputs)
+        assert out.diagnostics.safe_stop_reason == ""
+        assert out.diagnostics.fallback == "least shortfall, every barrier"
+        assert np.all(np.abs(out.v - memory.v) <= arm.limits.a_max * config.dt + 1e-9)
