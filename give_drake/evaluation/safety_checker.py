@@ -9,7 +9,8 @@ It judges the robot the plant simulates, not the safety filter's model of it:
 * self clearance: signed distances between the right arm (every body outboard of
   ``right_arm_joint1``, gripper included) and the rest of the robot, in a private
   robot-only SceneGraph without the station's self-collision filter (the station
-  excludes robot self-contact from the physics); pairs already closer than
+  excludes robot self-contact from the physics, except each arm's wrist and
+  gripper against its own shoulder and upper arm); pairs already closer than
   ``self_clearance`` at the home pose are overlapping primitives of the model and
   are left out (listed in ``report()['self_pairs_excluded']``);
 * joints: the plant's right-arm positions and velocities against the URDF's
@@ -59,6 +60,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from give_drake.common.paths import R1_LITE_URDF, add_give_models_package
+from give_drake.station.builder import proximity_geometries
 from planning.robot_model import arm_joint_names
 
 QUERY_DISTANCE = 0.15       # m: pairs farther apart are not reported (minima cap here)
@@ -77,15 +79,6 @@ class SafetyThresholds:
     approach_speed: float = 0.01     # m/s the robot may close a contact by (estimation noise)
     near_human: float = 0.05         # m: a step "near" the human (the filter's d_min)
     stopped_speed: float = 0.05      # rad/s: the arm is at rest when every joint is slower
-
-
-def _geometries_by_role(plant, inspector, bodies) -> list:
-    ids = []
-    for body in bodies:
-        frame_id = plant.GetBodyFrameIdIfExists(body.index())
-        if frame_id is not None:
-            ids.extend(inspector.GetGeometries(frame_id, Role.kProximity))
-    return ids
 
 
 def _right_arm_bodies(plant, robot) -> list:
@@ -110,13 +103,13 @@ class SelfClearance:
         self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
         inspector = scene_graph.model_inspector()
         arm_bodies = _right_arm_bodies(plant, robot)
-        arm = set(_geometries_by_role(plant, inspector, arm_bodies))
+        arm = set(proximity_geometries(plant, inspector, arm_bodies))
         self._arm = arm
-        self._proximal = set(_geometries_by_role(plant, inspector, [
+        self._proximal = set(proximity_geometries(plant, inspector, [
             b for b in arm_bodies if b.name().endswith(PROXIMAL_LINKS)]))
-        self._shoulder = set(_geometries_by_role(plant, inspector, [
+        self._shoulder = set(proximity_geometries(plant, inspector, [
             b for b in arm_bodies if b.name().endswith(SHOULDER_LINKS)]))
-        self._distal = set(_geometries_by_role(plant, inspector, [
+        self._distal = set(proximity_geometries(plant, inspector, [
             b for b in arm_bodies if "gripper" in b.name() or b.name().endswith(DISTAL_LINKS)]))
         self._names = {g: inspector.GetName(g) for g in inspector.GetAllGeometryIds(Role.kProximity)}
         at_home = self._distances(q_home)
@@ -216,10 +209,10 @@ class SafetyChecker:
 
     def _classify(self, inspector) -> None:
         plant = self._plant
-        self._robot_ids = set(_geometries_by_role(plant, inspector, [
+        self._robot_ids = set(proximity_geometries(plant, inspector, [
             plant.get_body(i) for i in plant.GetBodyIndices(self._robot)]))
-        self._arm_ids = set(_geometries_by_role(plant, inspector, _right_arm_bodies(plant, self._robot)))
-        self._ids = {name: set(_geometries_by_role(plant, inspector, [
+        self._arm_ids = set(proximity_geometries(plant, inspector, _right_arm_bodies(plant, self._robot)))
+        self._ids = {name: set(proximity_geometries(plant, inspector, [
             plant.get_body(i) for i in plant.GetBodyIndices(inst)])) for name, inst in self._sets.items()}
         self._inspector = inspector
 

@@ -4,7 +4,9 @@
 
 * a discrete MultibodyPlant (SAP solver, hydroelastic contact with point-contact
   fallback) with the R1-Lite welded at the world origin, the table, the three
-  fruits and the human's forearm and hand;
+  fruits and the human's forearm and hand; the robot's links do not collide
+  with each other, except each arm's wrist and gripper with its own shoulder
+  and upper arm (``_filter_robot_self_collisions``);
 * every robot joint PD-actuated by the plant's desired-state input (torso held
   at ``NOMINAL_TORSO``).  Gravity is off for the robot and the human model
   instances: real arm controllers compensate gravity, and the human is driven
@@ -142,17 +144,49 @@ def _add_table_and_fruits(plant, parser, scenario: Scenario) -> dict:
     return fruits
 
 
-def _filter_robot_self_collisions(plant, scene_graph, robot) -> None:
-    """The sim does not model robot self-contact (the safety filter keeps
-    clearance); overlapping primitive links would otherwise push each other."""
+def proximity_geometries(plant, inspector, bodies) -> list:
+    """The proximity geometry ids of ``bodies``."""
     ids = []
-    inspector = scene_graph.model_inspector()
-    for body_index in plant.GetBodyIndices(robot):
-        frame_id = plant.GetBodyFrameIdIfExists(body_index)
+    for body in bodies:
+        frame_id = plant.GetBodyFrameIdIfExists(body.index())
         if frame_id is not None:
             ids.extend(inspector.GetGeometries(frame_id, Role.kProximity))
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
+    return ids
+
+
+def _filter_robot_self_collisions(plant, scene_graph, robot) -> None:
+    """The sim does not model robot self-contact (the safety filter keeps
+    clearance); overlapping primitive links would otherwise push each other.
+    The exception is each arm's wrist and gripper against its own shoulder and
+    upper arm (``OWN_ARM_DISTAL`` x ``OWN_ARM_PROXIMAL``, the pairs of the
+    filter's own-arm clearance; 6.2 mm apart at home, and apart in every pose
+    the filter allows): a hand pushing the arm cannot fold it through itself."""
+    inspector = scene_graph.model_inspector()
+
+    def geometries(bodies):
+        return proximity_geometries(plant, inspector, bodies)
+
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(robot)]
+    manager = scene_graph.collision_filter_manager()
+    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(geometries(bodies))))
+    for side in ("left", "right"):
+        distal = geometries(b for b in bodies if _own_arm_part(b.name(), side) == "distal")
+        proximal = geometries(b for b in bodies if _own_arm_part(b.name(), side) == "proximal")
+        if distal and proximal:
+            manager.Apply(CollisionFilterDeclaration().AllowBetween(GeometrySet(distal),
+                                                                    GeometrySet(proximal)))
+
+
+OWN_ARM_DISTAL = ("arm_link5", "arm_link6", "gripper_link", "gripper_finger_link1", "gripper_finger_link2")
+OWN_ARM_PROXIMAL = ("arm_link1", "arm_link2")
+
+
+def _own_arm_part(body_name: str, side: str) -> str:
+    """"distal", "proximal" or "" for a robot body on ``side``."""
+    name = body_name.removeprefix(side + "_")
+    if name == body_name:
+        return ""
+    return "distal" if name in OWN_ARM_DISTAL else "proximal" if name in OWN_ARM_PROXIMAL else ""
 
 
 def make_camera(cfg: CameraConfig, parent_frame_id, X_PB=RigidTransform()):
