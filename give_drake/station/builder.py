@@ -162,16 +162,13 @@ def _filter_robot_self_collisions(plant, scene_graph, robot) -> None:
     filter's own-arm clearance; 6.2 mm apart at home, and apart in every pose
     the filter allows): a hand pushing the arm cannot fold it through itself."""
     inspector = scene_graph.model_inspector()
-
-    def geometries(bodies):
-        return proximity_geometries(plant, inspector, bodies)
-
     bodies = [plant.get_body(i) for i in plant.GetBodyIndices(robot)]
     manager = scene_graph.collision_filter_manager()
-    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(geometries(bodies))))
+    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(
+        GeometrySet(proximity_geometries(plant, inspector, bodies))))
     for side in ("left", "right"):
-        distal = geometries(b for b in bodies if _own_arm_part(b.name(), side) == "distal")
-        proximal = geometries(b for b in bodies if _own_arm_part(b.name(), side) == "proximal")
+        distal, proximal = (proximity_geometries(plant, inspector, [
+            b for b in bodies if _own_arm_part(b.name(), side) == part]) for part in ("distal", "proximal"))
         if distal and proximal:
             manager.Apply(CollisionFilterDeclaration().AllowBetween(GeometrySet(distal),
                                                                     GeometrySet(proximal)))
