@@ -33,6 +33,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from give_drake.common.contexts import own_context
 from planning.robot_model import ArmModel
 from planning.safety import (FilterInputs, FilterMemory, HumanPoints, PalmState, SafetyDiagnostics,
                              SafetyFilter, SafetyFilterConfig)
@@ -117,10 +118,7 @@ class SafetyFilterSystem(LeafSystem):
     def record(self, context) -> dict:
         """The episode's ``SafetyRecord`` as a dict (module docstring); accepts this
         system's context or the root context of a diagram holding it."""
-        try:
-            self.ValidateContext(context)
-        except RuntimeError:
-            context = self.GetMyContextFromRoot(context)
+        context = own_context(self, context)
         return dc.asdict(context.get_abstract_state(int(self._record)).get_value())
 
     # ---------------------------------------------------------- outputs

@@ -67,6 +67,7 @@ from pydrake.systems.framework import LeafSystem
 from give_drake.station.human_actor import HumanPhase, PalmState
 from give_drake.monitoring.config import MonitorConfig
 from give_drake.scenario import FRUIT_REST_HEIGHT, Scenario
+from give_drake.common.contexts import own_context
 
 PALM_VISIBLE = (HumanPhase.PALM_OPEN, HumanPhase.DONE)
 STAGES = ("identify", "grasp", "react", "handover")
@@ -421,20 +422,14 @@ class EpisodeMonitor(LeafSystem):
     def handover_time(self, context) -> float | None:
         """Simulated time the handover completed (the target rested on the palm
         after the react stage), or None; root or own context."""
-        try:
-            self.ValidateContext(context)
-        except RuntimeError:
-            context = self.GetMyContextFromRoot(context)
+        context = own_context(self, context)
         m = self._metrics(context)
         return m.handover_time if m.handover else None
 
     def results(self, context) -> dict:
         """The episode record: stages, flags, timings (JSON-friendly); accepts this
         system's context or the root context of a diagram holding it."""
-        try:
-            self.ValidateContext(context)
-        except RuntimeError:
-            context = self.GetMyContextFromRoot(context)
+        context = own_context(self, context)
         return episode_results(self._metrics(context), self._target)
 
 

@@ -52,6 +52,7 @@ from planning.action_chunk import ActionChunk
 from give_drake.policy.config import PolicyConfig
 from give_drake.policy.factory import make_backend
 from give_drake.policy.observation import PolicyObservation
+from give_drake.common.contexts import own_context
 
 LOG = logging.getLogger(__name__)
 
@@ -146,10 +147,7 @@ class PolicySystem(LeafSystem):
     def error_reason(self, context) -> str | None:
         """One line: when and why the backend failed (None while it has not); accepts
         this system's context or the root context of a diagram holding it."""
-        try:
-            self.ValidateContext(context)
-        except RuntimeError:
-            context = self.GetMyContextFromRoot(context)
+        context = own_context(self, context)
         return context.get_abstract_state(self._reason).get_value() or None
 
     def _observe(self, context) -> PolicyObservation:

@@ -59,6 +59,7 @@ from give_drake.station.human_model import (BASE_JOINTS, BASE_ROTATION_JOINTS, g
                                     set_default_human_positions)
 from give_drake.common.types import TRUE_GESTURE, HumanPhase, PalmState
 from give_drake.station.config import HumanActorConfig
+from give_drake.common.contexts import own_context
 
 
 
@@ -284,10 +285,7 @@ class HumanActor(LeafSystem):
     def phase_log(self, context) -> list[dict]:
         """``[{"phase": name, "time": entry time}, ...]`` in order; accepts this
         system's context or the root context of a diagram holding it."""
-        try:
-            self.ValidateContext(context)
-        except RuntimeError:
-            context = self.GetMyContextFromRoot(context)
+        context = own_context(self, context)
         entries = context.get_discrete_state(self._state).value()[3:]
         log = [{"phase": HumanPhase(i).name, "time": float(t)}
                for i, t in enumerate(entries) if t >= 0]
