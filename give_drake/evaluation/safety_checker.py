@@ -8,9 +8,11 @@ It judges the robot the plant simulates, not the safety filter's model of it:
 * table clearance: signed distance between the robot and the table top;
 * self clearance: signed distances between the right arm (every body outboard of
   ``right_arm_joint1``, gripper included) and the rest of the robot, in a private
-  robot-only SceneGraph without the station's self-collision filter (the station
-  excludes robot self-contact from the physics, except each arm's wrist and
-  gripper against its own shoulder and upper arm); pairs already closer than
+  robot-only SceneGraph without the station's self-collision filter (the
+  station's physics models robot self-contact for the claimed pairs only,
+  ``station.builder.robot_contact_pairs``: each arm's wrist and gripper against
+  its own shoulder and upper arm, its forearm, wrist and gripper against the
+  body and the other arm); pairs already closer than
   ``self_clearance`` at the home pose are overlapping primitives of the model and
   are left out (listed in ``report()['self_pairs_excluded']``);
 * joints: the plant's right-arm positions and velocities against the URDF's

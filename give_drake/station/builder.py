@@ -155,35 +155,51 @@ def proximity_geometries(plant, inspector, bodies) -> list:
 
 
 def _filter_robot_self_collisions(plant, scene_graph, robot) -> None:
-    """The sim does not model robot self-contact (the safety filter keeps
-    clearance); overlapping primitive links would otherwise push each other.
-    The exception is each arm's wrist and gripper against its own shoulder and
-    upper arm (``OWN_ARM_DISTAL`` x ``OWN_ARM_PROXIMAL``, the pairs of the
-    filter's own-arm clearance; 6.2 mm apart at home, and apart in every pose
-    the filter allows): a hand pushing the arm cannot fold it through itself."""
+    """Robot self-contact in the plant: only the pairs of ``robot_contact_pairs``.
+    The others stay filtered: their primitive boxes overlap in ordinary poses
+    (the upper arm 7.9 cm into the chest box, the elbow into the wrist), and
+    would push each other apart."""
     inspector = scene_graph.model_inspector()
     bodies = [plant.get_body(i) for i in plant.GetBodyIndices(robot)]
     manager = scene_graph.collision_filter_manager()
     manager.Apply(CollisionFilterDeclaration().ExcludeWithin(
         GeometrySet(proximity_geometries(plant, inspector, bodies))))
-    for side in ("left", "right"):
-        distal, proximal = (proximity_geometries(plant, inspector, [
-            b for b in bodies if _own_arm_part(b.name(), side) == part]) for part in ("distal", "proximal"))
-        if distal and proximal:
-            manager.Apply(CollisionFilterDeclaration().AllowBetween(GeometrySet(distal),
-                                                                    GeometrySet(proximal)))
+    for part_a, part_b in robot_contact_pairs(bodies):
+        a, b = (proximity_geometries(plant, inspector, part) for part in (part_a, part_b))
+        if a and b:
+            manager.Apply(CollisionFilterDeclaration().AllowBetween(GeometrySet(a), GeometrySet(b)))
 
 
 OWN_ARM_DISTAL = ("arm_link5", "arm_link6", "gripper_link", "gripper_finger_link1", "gripper_finger_link2")
 OWN_ARM_PROXIMAL = ("arm_link1", "arm_link2")
+FOREARM_AND_HAND = ("arm_link4",) + OWN_ARM_DISTAL
+ROBOT_BODY = ("base_link", "torso_link1", "torso_link2", "torso_link3")
 
 
-def _own_arm_part(body_name: str, side: str) -> str:
-    """"distal", "proximal" or "" for a robot body on ``side``."""
-    name = body_name.removeprefix(side + "_")
-    if name == body_name:
-        return ""
-    return "distal" if name in OWN_ARM_DISTAL else "proximal" if name in OWN_ARM_PROXIMAL else ""
+def robot_contact_pairs(bodies) -> list[tuple[list, list]]:
+    """(bodies, bodies) whose contact the plant models, for each arm:
+
+    * its wrist and gripper against its own shoulder and upper arm (the
+      filter's own-arm pairs, 6.2 mm apart at home);
+    * its forearm, wrist and gripper against the torso, chest and head, and
+      against the other arm (the checker's ``self`` pairs; the expert's plans
+      keep them apart).
+
+    A hand pushing the arm can then not fold it through itself or through the
+    robot's body, as a real arm's links cannot."""
+    by_name = {b.name(): b for b in bodies}
+
+    def named(names):
+        return [by_name[n] for n in names if n in by_name]
+
+    pairs = []
+    for side, other in (("left", "right"), ("right", "left")):
+        def own(parts):
+            return named(f"{side}_{p}" for p in parts)
+        pairs.append((own(OWN_ARM_DISTAL), own(OWN_ARM_PROXIMAL)))
+        pairs.append((own(FOREARM_AND_HAND), named(ROBOT_BODY)))
+        pairs.append((own(FOREARM_AND_HAND), [b for b in bodies if b.name().startswith(f"{other}_")]))
+    return pairs
 
 
 def make_camera(cfg: CameraConfig, parent_frame_id, X_PB=RigidTransform()):
