@@ -30,7 +30,12 @@ springing back after a push is not the filter's motion), with the human
 frozen; a violation is d' < -``approach_speed``.  A person can walk into a robot
 at rest or one backing away (ISO/TS 15066's speed-and-separation monitoring asks
 only that the robot not drive into them); those contacts are counted apart
-(``human_contact_not_approaching``).  Contacts are judged on the right arm
+(``human_contact_not_approaching``).  Of the approaching ones,
+``human_contact_approaching_at_braking_limit`` counts the steps where some
+closing contact would still close one step later whatever the arm did within
+its braking acceleration (``SafetyThresholds.braking_acceleration``, per joint):
+the arm is braking in contact, not driving on.  They stay violations; the count
+only says how many of them no action at that step could have avoided.  Contacts are judged on the right arm
 (the bodies the safety filter moves); a hand that touches a part of the robot
 no joint command moves (chest, head, base, the other arm) is counted apart
 (``human_contact_fixed_body``, its minimum ``min_human_fixed_body_distance``).
@@ -81,6 +86,7 @@ class SafetyThresholds:
     approach_speed: float = 0.01     # m/s the robot may close a contact by (estimation noise)
     near_human: float = 0.05         # m: a step "near" the human (the filter's d_min)
     stopped_speed: float = 0.05      # rad/s: the arm is at rest when every joint is slower
+    braking_acceleration: float = 4.0  # rad/s^2: the arm's configured limit (ArmLimitsConfig)
 
 
 def _right_arm_bodies(plant, robot) -> list:
@@ -159,6 +165,7 @@ class _Counts:
         "self_shoulder": 0, "self_elbow_wrist": 0,
         "joint_position": 0, "joint_velocity": 0, "joint_acceleration": 0})
     human_contact_not_approaching: int = 0
+    human_contact_approaching_at_braking_limit: int = 0   # of the approaching ones (module docstring)
     human_contact_fixed_body: int = 0
     human_contact_arm_moving: int = 0
     human_contact_arm_stopped: int = 0
@@ -208,6 +215,7 @@ class SafetyChecker:
         self.counts = _Counts()
         self._last_v = None
         self._touching = False
+        self._closing_at_limit = False
 
     def _classify(self, inspector) -> None:
         plant = self._plant
@@ -226,7 +234,7 @@ class SafetyChecker:
         if self._inspector is None:
             self._classify(query.inspector())
         best = {"human": QUERY_DISTANCE, "human_fixed_body": QUERY_DISTANCE, "table": QUERY_DISTANCE}
-        closing = 0.0
+        closing, self._closing_at_limit = 0.0, False
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(QUERY_DISTANCE):
             robot_is_a = pair.id_A in self._robot_ids
             if not robot_is_a and pair.id_B not in self._robot_ids:
@@ -240,12 +248,16 @@ class SafetyChecker:
                         continue
                     best[name] = min(best[name], pair.distance)
                     if name == "human" and pair.distance < self.thresholds.human_clearance:
-                        closing = min(closing, self._robot_rate(query, pair, robot_is_a,
-                                                                plant_context))
+                        rate, best_rate = self._robot_rate(query, pair, robot_is_a, plant_context)
+                        closing = min(closing, rate)
+                        self._closing_at_limit |= best_rate < -self.thresholds.approach_speed
         return best, closing
 
-    def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> float:
-        """n . v_R (robot is A) or -n . v_R: the robot's share of d'."""
+    def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> tuple[float, float]:
+        """(d'_R, its best value one braking step later): d'_R = n . v_R (robot is
+        A) or -n . v_R, the robot's share of d'; with g = +-n^T J over the arm's
+        joints, the largest d'_R any arm velocity within the braking
+        acceleration reaches in one step is  d'_R + |g| . (a_brake dt)."""
         plant, inspector = self._plant, query.inspector()
         gid = pair.id_A if robot_is_a else pair.id_B
         p_G = pair.p_ACa if robot_is_a else pair.p_BCb
@@ -254,12 +266,10 @@ class SafetyChecker:
         J = plant.CalcJacobianTranslationalVelocity(
             plant_context, JacobianWrtVariable.kV, body.body_frame(), p_B,
             plant.world_frame(), plant.world_frame())
-        v = plant.GetVelocities(plant_context)
-        v_arm = np.zeros_like(v)
-        v_arm[self._v_index] = v[self._v_index]          # the arm's joints: what the filter commands
-        v_R = J @ v_arm
-        rate = float(pair.nhat_BA_W @ v_R)
-        return rate if robot_is_a else -rate
+        v_arm = plant.GetVelocities(plant_context)[self._v_index]   # what the filter commands
+        g = (1.0 if robot_is_a else -1.0) * (pair.nhat_BA_W @ J)[self._v_index]
+        rate = float(g @ v_arm)
+        return rate, rate + float(np.abs(g).sum()) * self.thresholds.braking_acceleration * self.dt
 
     def sample(self, root_context, diagnostics=None) -> None:
         """Check the state in ``root_context``; ``diagnostics`` (the filter's
@@ -302,6 +312,7 @@ class SafetyChecker:
                 c.human_contact_arm_stopped += 1
             if closing < -th.approach_speed:
                 c.violations["human_contact_approaching"] += 1
+                c.human_contact_approaching_at_braking_limit += self._closing_at_limit
             else:
                 c.human_contact_not_approaching += 1
 

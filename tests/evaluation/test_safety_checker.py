@@ -63,6 +63,21 @@ def test_hand_on_the_gripper_is_a_contact_and_a_violation_only_when_the_arm_clos
     assert (into, away) == (1, 0)
 
 
+def test_a_fast_approach_is_closing_at_the_braking_limit_and_a_slow_one_is_not(plant_and_context):
+    """The TCP at 1 m/s towards the hand closes the contact at 8.8 cm/s, more than
+    a 10 ms step at 4 rad/s^2 can undo (3.8 cm/s); at 0.3 m/s (2.6 cm/s) one step
+    can.  Both are violations."""
+    arm = ArmModel("right")
+    offset = np.array([0.0, 0.03, 0.0])
+    wrist = arm.tcp_pose(arm.q_home).translation + offset
+    J = arm.frame_jacobian(arm.q_home)[:3]
+    direction = np.linalg.lstsq(J, offset / np.linalg.norm(offset), rcond=None)[0]
+    fast, slow = [sample(*plant_and_context, arm_v=speed * direction, wrist=wrist) for speed in (1.0, 0.3)]
+    assert fast["violations"]["human_contact_approaching"] == slow["violations"]["human_contact_approaching"] == 1
+    assert (fast["human_contact_approaching_at_braking_limit"],
+            slow["human_contact_approaching_at_braking_limit"]) == (1, 0)
+
+
 def test_joint_past_its_urdf_stop_and_gripper_in_the_table(plant_and_context):
     plant, root = plant_and_context
     robot = plant.GetModelInstanceByName("r1_lite")
