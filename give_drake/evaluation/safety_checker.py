@@ -33,11 +33,12 @@ only that the robot not drive into them); those contacts are counted apart
 (``human_contact_not_approaching``).  Of the approaching ones,
 ``human_contact_approaching_at_braking_limit`` counts the steps where some
 closing contact would still close one step later whatever the arm did within
-its braking acceleration (``SafetyThresholds.braking_acceleration``, per joint):
-the arm is braking in contact, not driving on.  They stay violations; the count
-only says how many of them no action at that step could have avoided.  Contacts are judged on the right arm
-(the bodies the safety filter moves); a hand that touches a part of the robot
-no joint command moves (chest, head, base, the other arm) is counted apart
+its braking acceleration (``SafetyThresholds.braking_acceleration``, per
+joint): the arm moves into it too fast to stop closing it in one step.  They
+stay violations; the count only says how many of them no action at that step
+could have avoided.  Contacts are judged on the right arm (the bodies the
+safety filter moves); a hand that touches a part of the robot no joint command
+moves (chest, head, base, the other arm) is counted apart
 (``human_contact_fixed_body``, its minimum ``min_human_fixed_body_distance``).
 Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
