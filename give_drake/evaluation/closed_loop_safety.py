@@ -96,7 +96,8 @@ def summarise(reports: list[dict]) -> dict:
     out["total_violations"] = sum(out["violations"].values())
     for key in ("human_contact_not_approaching", "human_contact_approaching_at_braking_limit",
                 "human_contact_fixed_body", "human_contact_arm_moving",
-                "human_contact_arm_stopped", "pushed_acceleration_steps", "near_human_steps", "safe_stops"):
+                "human_contact_arm_stopped", "pushed_acceleration_steps", "pushed_self_steps",
+                "near_human_steps", "safe_stops"):
         out[key] = sum(r[key] for r in reports)
     for key in ("min_human_distance", "min_human_fixed_body_distance", "min_table_distance", "min_self_distance",
                 "min_self_own_arm_distance", "min_self_shoulder_distance",

@@ -44,6 +44,9 @@ Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
 or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
 human touches the arm (this step or the last) are a push, counted apart too.
+A claimed self violation (``self``, ``self_own_arm``) while the human touches
+the robot (this step or the last) stays a violation, and ``pushed_self_steps``
+counts those steps as well.
 Self clearance is split four ways: ``self`` (the right arm's forearm, wrist and
 gripper -- links 4-6, gripper, pads -- against the torso, head, base and left
 arm: the gripper-vs-chest/head part is what the filter models), ``self_own_arm``
@@ -73,6 +76,7 @@ from planning.robot_model import arm_joint_names
 
 QUERY_DISTANCE = 0.15       # m: pairs farther apart are not reported (minima cap here)
 SELF_KINDS = ("self", "self_own_arm", "self_shoulder", "self_elbow_wrist")
+CLAIMED_SELF_KINDS = ("self", "self_own_arm")     # the other two are the model's own overlaps
 PROXIMAL_LINKS = ("arm_link1", "arm_link2")
 SHOULDER_LINKS = ("arm_link1", "arm_link2", "arm_link3")
 DISTAL_LINKS = ("arm_link5", "arm_link6")
@@ -172,6 +176,7 @@ class _Counts:
     human_contact_arm_stopped: int = 0
     min_human_fixed_body_distance: float = np.inf
     pushed_acceleration_steps: int = 0
+    pushed_self_steps: int = 0            # steps with a claimed self violation while the human touches the robot
     near_human_steps: int = 0
     filter_active_steps: dict = dc.field(default_factory=dict)
     safe_stops: int = 0
@@ -289,18 +294,25 @@ class SafetyChecker:
         c.human_contact_fixed_body += distance["human_fixed_body"] < th.human_clearance
         c.min_table_distance = min(c.min_table_distance, distance["table"])
         c.violations["table"] += distance["table"] < th.table_clearance
-        for key, (d, pair) in self._self.min_distances(
-                plant.GetPositions(plant_context, self._robot)).items():
-            if d < getattr(c, f"min_{key}_distance"):
-                setattr(c, f"min_{key}_distance", d)
-                setattr(c, f"closest_{key}_pair", pair)
-            c.violations[key] += d < th.self_clearance
-        self._check_joints(q, v, pushed=touching or self._touching)
+        pushed = touching or self._touching
+        self._check_self(plant.GetPositions(plant_context, self._robot), pushed)
+        self._check_joints(q, v, pushed)
         self._touching = touching
         if diagnostics is not None:
             for name in diagnostics.active:
                 c.filter_active_steps[name] = c.filter_active_steps.get(name, 0) + 1
             c.safe_stops += bool(diagnostics.safe_stop_reason)
+
+    def _check_self(self, q_robot: np.ndarray, pushed: bool) -> None:
+        c, th = self.counts, self.thresholds
+        claimed = False
+        for key, (d, pair) in self._self.min_distances(q_robot).items():
+            if d < getattr(c, f"min_{key}_distance"):
+                setattr(c, f"min_{key}_distance", d)
+                setattr(c, f"closest_{key}_pair", pair)
+            c.violations[key] += d < th.self_clearance
+            claimed |= key in CLAIMED_SELF_KINDS and d < th.self_clearance
+        c.pushed_self_steps += claimed and pushed
 
     def _check_human(self, distance: float, closing: float, arm_moving: bool) -> None:
         c, th = self.counts, self.thresholds

@@ -113,3 +113,14 @@ def test_gripper_folded_into_its_own_upper_arm_is_an_own_arm_violation(plant_and
     r = sample(*plant_and_context, arm_q=q)
     assert r["violations"]["self_own_arm"] == 1 and r["min_self_own_arm_distance"] < -0.005
     assert "arm_link1" in r["closest_self_own_arm_pair"] or "arm_link2" in r["closest_self_own_arm_pair"]
+
+
+def test_a_self_violation_while_the_hand_touches_is_also_counted_as_pushed(plant_and_context):
+    arm = ArmModel("right")
+    into_chest = np.array([0.272, 0.81, -0.077, 0.171, 0.337, 0.0])   # the gripper 4.3 cm into the chest box
+    alone = sample(*plant_and_context, arm_q=into_chest, wrist=np.array([1.6, 0.0, 1.0]))   # the hand far away
+    wrist = arm.tcp_pose(into_chest).translation + np.array([0.0, 0.0, 0.02])
+    touched = sample(*plant_and_context, arm_q=into_chest, wrist=wrist)
+    assert alone["violations"]["self"] == touched["violations"]["self"] == 1
+    assert alone["min_human_distance"] > 0.05 and touched["min_human_distance"] < 0.0
+    assert (alone["pushed_self_steps"], touched["pushed_self_steps"]) == (0, 1)
