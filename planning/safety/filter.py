@@ -51,6 +51,9 @@ command state q_c, the command state is inside the human clearance
 anticipation) and the measured state is farther from the human
 (min d(q) > min d(q_c)), the filter re-syncs to the measured state (q, v):
 the arm gives way to the push instead of springing back (diagnostics.yielded).
+Every re-sync caps the adopted velocity at v_max and at what can still stop
+before the position limits (``adopted_velocity``): a push can drive a joint
+faster than the filter would ever command it.
 
 Safe stop: if an input is NaN/inf (or the human is unknown and
 ``stop_when_human_unknown``), or the least-shortfall QP's last pass fails too, every joint
@@ -106,7 +109,7 @@ from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import PalmFunnelConfig, ReleaseFunnel
 from planning.safety.qp import OsqpConfig, SafetyQp
 from planning.safety.spheres import ARM_SPHERES, RobotSpheres
-from planning.safety.barrier import validate_barrier_config
+from planning.safety.barrier import braking_speed, validate_barrier_config
 from planning.safety.config import SafetyFilterConfig
 
 
@@ -349,8 +352,26 @@ class SafetyFilter:
             width = float(gripper_state) if np.isfinite(gripper_state) else 0.0
             return replace(memory, q=q_meas.copy(), v=v_meas.copy(), gripper=width, initialized=True), False
         if np.abs(q_meas - memory.q).max() > self.config.resync_tolerance:
-            return replace(memory, q=q_meas.copy(), v=v_meas.copy()), True
+            return replace(memory, q=q_meas.copy(), v=self.adopted_velocity(q_meas, v_meas)), True
         return memory, False
+
+    def adopted_velocity(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The measured velocity v at q as the command state's, capped where a
+        push drove a joint faster than the filter ever commands: each joint to
+        v_max and, with the position limits on, to the braking speed of its room,
+
+            -min(v_max, s_brake(q - q_min))  <=  v  <=  min(v_max, s_brake(q_max - q))
+
+        (``barrier.braking_speed`` at a_max).  Adopting the push's speed as it is
+        lets every re-sync under a push raise the command (the PD then drives
+        the joint with the push) and leaves a joint too fast to stop before its
+        stop at a_max."""
+        lim = self.arm.limits
+        up, down = lim.v_max, lim.v_max
+        if self.config.joint_position.enabled:
+            up = np.minimum(up, braking_speed(lim.q_max - q, lim.a_max, self.config.dt))
+            down = np.minimum(down, braking_speed(q - lim.q_min, lim.a_max, self.config.dt))
+        return np.minimum(np.maximum(v, -down), up)
 
     def _yielded(self, memory: FilterMemory, arm_state: np.ndarray, human: HumanPoints, gripper_state):
         """Re-sync to the measured state when the human pushed the arm clear (module docstring)."""
@@ -363,7 +384,7 @@ class SafetyFilter:
         d_cmd = self._human_clearance(memory.q, human, travel)
         if d_cmd >= cfg.human_clearance.d_min or self._human_clearance(q_meas, human, travel) <= d_cmd:
             return memory, False
-        return replace(memory, q=q_meas.copy(), v=arm_state[NV:].copy()), True
+        return replace(memory, q=q_meas.copy(), v=self.adopted_velocity(q_meas, arm_state[NV:])), True
 
     def _human_clearance(self, q: np.ndarray, human: HumanPoints, travel: float) -> float:
         """Smallest surface distance between the (non-fruit) robot spheres at q and the human spheres."""

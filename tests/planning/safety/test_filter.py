@@ -92,6 +92,32 @@ def test_far_measured_state_re_syncs_the_command_state(arm):
     assert np.max(np.abs(out.q_next - far)) < 1e-3 and np.max(np.abs(out.q_next - near)) > 0.04
 
 
+def test_a_re_sync_to_a_pushed_joint_adopts_no_more_than_the_joint_may_do(arm):
+    """A push drove joint 5 to 4 rad/s, 0.1 rad short of its upper limit: the
+    re-synced command moves no faster than v_max and, tracked perfectly, never
+    passes the limit (adopting the measured 4 rad/s would brake at a_max from it
+    and cross the limit by ~2 rad)."""
+    filt = SafetyFilter(arm)
+    filt.reset(arm.q_home)
+    q_max = arm.limits.q_max[4]
+    q, v = arm.q_home.copy(), np.zeros(6)
+    q[4], v[4] = q_max - 0.1, 4.0
+    out = filt.step(FilterInputs(hold_command(q), np.r_[q, v], 0.1, 0.1))
+    assert out.diagnostics.resynced
+    assert np.all(np.abs(out.v) <= arm.limits.v_max + 1e-9)
+    highest = out.q_next[4]
+    for _ in range(200):                                   # perfect tracking of the command
+        out = filt.step(FilterInputs(hold_command(q), np.r_[filt.memory.q, filt.memory.v], 0.1, 0.1))
+        highest = max(highest, out.q_next[4])
+    assert highest <= q_max + 1e-9
+
+
+def test_adopted_velocity_is_the_measured_one_inside_the_limits(arm):
+    filt = SafetyFilter(arm)
+    v = np.array([0.5, -0.5, 0.3, -0.2, 0.4, 1.0])
+    assert filt.adopted_velocity(arm.q_home, v) == pytest.approx(v)
+
+
 def closing_in_from_both_sides(arm, least_shortfall):
     filt = SafetyFilter(arm, SafetyFilterConfig(least_shortfall=least_shortfall))
     filt.reset(arm.q_home, gripper=0.1)
