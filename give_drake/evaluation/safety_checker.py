@@ -221,7 +221,6 @@ class SafetyChecker:
         self.counts = _Counts()
         self._last_v = None
         self._touching = False
-        self._closing_at_limit = False
 
     def _classify(self, inspector) -> None:
         plant = self._plant
@@ -232,15 +231,16 @@ class SafetyChecker:
             plant.get_body(i) for i in plant.GetBodyIndices(inst)])) for name, inst in self._sets.items()}
         self._inspector = inspector
 
-    def clearances(self, query, plant_context) -> tuple[dict, float]:
+    def clearances(self, query, plant_context) -> tuple[dict, float, bool]:
         """Smallest signed distance from the right arm to the human, from the
         rest of the robot to the human ("human_fixed_body"), from the robot to the
-        table, and the most negative arm share of the distance rate over the
-        arm's human contacts (module docstring; 0 when there is none)."""
+        table; the most negative arm share of the distance rate over the arm's
+        human contacts (module docstring; 0 when there is none); and whether some
+        contact closes beyond what one braking step can undo."""
         if self._inspector is None:
             self._classify(query.inspector())
         best = {"human": QUERY_DISTANCE, "human_fixed_body": QUERY_DISTANCE, "table": QUERY_DISTANCE}
-        closing, self._closing_at_limit = 0.0, False
+        closing, at_limit = 0.0, False
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(QUERY_DISTANCE):
             robot_is_a = pair.id_A in self._robot_ids
             if not robot_is_a and pair.id_B not in self._robot_ids:
@@ -256,8 +256,8 @@ class SafetyChecker:
                     if name == "human" and pair.distance < self.thresholds.human_clearance:
                         rate, best_rate = self._robot_rate(query, pair, robot_is_a, plant_context)
                         closing = min(closing, rate)
-                        self._closing_at_limit |= best_rate < -self.thresholds.approach_speed
-        return best, closing
+                        at_limit |= best_rate < -self.thresholds.approach_speed
+        return best, closing, at_limit
 
     def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> tuple[float, float]:
         """(d'_R, its best value one braking step later): d'_R = n . v_R (robot is
@@ -287,9 +287,10 @@ class SafetyChecker:
         v_all = plant.GetVelocities(plant_context)
         q, v = q_all[self._q_index], v_all[self._v_index]
         c.steps += 1
-        distance, closing = self.clearances(query, plant_context)
+        distance, closing, at_limit = self.clearances(query, plant_context)
         touching = min(distance["human"], distance["human_fixed_body"]) < th.human_clearance
-        self._check_human(distance["human"], closing, arm_moving=bool(np.max(np.abs(v)) > th.stopped_speed))
+        self._check_human(distance["human"], closing, at_limit,
+                          arm_moving=bool(np.max(np.abs(v)) > th.stopped_speed))
         c.min_human_fixed_body_distance = min(c.min_human_fixed_body_distance, distance["human_fixed_body"])
         c.human_contact_fixed_body += distance["human_fixed_body"] < th.human_clearance
         c.min_table_distance = min(c.min_table_distance, distance["table"])
@@ -314,7 +315,7 @@ class SafetyChecker:
             claimed |= key in CLAIMED_SELF_KINDS and d < th.self_clearance
         c.pushed_self_steps += claimed and pushed
 
-    def _check_human(self, distance: float, closing: float, arm_moving: bool) -> None:
+    def _check_human(self, distance: float, closing: float, at_limit: bool, arm_moving: bool) -> None:
         c, th = self.counts, self.thresholds
         c.min_human_distance = min(c.min_human_distance, distance)
         c.near_human_steps += distance < th.near_human
@@ -325,7 +326,7 @@ class SafetyChecker:
                 c.human_contact_arm_stopped += 1
             if closing < -th.approach_speed:
                 c.violations["human_contact_approaching"] += 1
-                c.human_contact_approaching_at_braking_limit += self._closing_at_limit
+                c.human_contact_approaching_at_braking_limit += at_limit
             else:
                 c.human_contact_not_approaching += 1
 

@@ -99,7 +99,8 @@ from planning.safety.constraints.human_clearance import (HumanClearance, HumanCl
                                                         exempt_spheres)
 from planning.safety.constraints.joint_acceleration_limit import (JointAccelerationLimit,
                                                                  JointAccelerationLimitConfig)
-from planning.safety.constraints.joint_position_limit import JointPositionLimit, JointPositionLimitConfig
+from planning.safety.constraints.joint_position_limit import (JointPositionLimit, JointPositionLimitConfig,
+                                                             braking_speeds)
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
 from planning.safety.constraints.own_arm_clearance import OwnArmClearance
 from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
@@ -109,7 +110,7 @@ from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import PalmFunnelConfig, ReleaseFunnel
 from planning.safety.qp import OsqpConfig, SafetyQp
 from planning.safety.spheres import ARM_SPHERES, RobotSpheres
-from planning.safety.barrier import braking_speed, validate_barrier_config
+from planning.safety.barrier import validate_barrier_config
 from planning.safety.config import SafetyFilterConfig
 
 
@@ -362,15 +363,14 @@ class SafetyFilter:
 
             -min(v_max, s_brake(q - q_min))  <=  v  <=  min(v_max, s_brake(q_max - q))
 
-        (``barrier.braking_speed`` at a_max).  Adopting the push's speed as it is
+        (``joint_position_limit.braking_speeds``, the position constraint's own bound).  Adopting the push's speed as it is
         lets every re-sync under a push raise the command (the PD then drives
         the joint with the push) and leaves a joint too fast to stop before its
         stop at a_max."""
         lim = self.arm.limits
-        up, down = lim.v_max, lim.v_max
+        down, up = lim.v_max, lim.v_max
         if self.config.joint_position.enabled:
-            up = np.minimum(up, braking_speed(lim.q_max - q, lim.a_max, self.config.dt))
-            down = np.minimum(down, braking_speed(q - lim.q_min, lim.a_max, self.config.dt))
+            down, up = np.minimum(braking_speeds(q, lim, self.config.dt), lim.v_max)
         return np.minimum(np.maximum(v, -down), up)
 
     def _yielded(self, memory: FilterMemory, arm_state: np.ndarray, human: HumanPoints, gripper_state):

@@ -11,8 +11,8 @@ from pydrake.systems.analysis import Simulator
 from give_drake.common.paths import DIAGRAMS_DIR
 from give_drake.scenario import load_scenario
 from give_drake.station.builder import MakeGiveStation, home_positions, robot_joint_names, station_plant
-from planning.robot_model import GRIPPER_OPEN, ArmModel, arm_joint_names
 from give_drake.evaluation.safety_checker import SelfClearance
+from planning.robot_model import GRIPPER_OPEN, ArmModel, arm_joint_names
 from planning.safety.constraints.own_arm_clearance import OwnArmClearance
 
 
@@ -38,7 +38,7 @@ def geometry_of(station, body_name):
     ("left_gripper_finger_link2", "torso_link3", True), ("right_gripper_link", "left_arm_link1", True),
     ("right_arm_link2", "torso_link3", False), ("right_arm_link3", "torso_link3", False),
     ("right_arm_link5", "right_arm_link3", False), ("right_arm_link4", "right_arm_link2", False)])
-def test_only_the_own_arm_pairs_collide(station, a, b, collide):
+def test_only_the_modelled_pairs_collide(station, a, b, collide):
     inspector, ga = geometry_of(station, a)
     _, gb = geometry_of(station, b)
     assert inspector.CollisionFiltered(ga, gb) is (not collide)

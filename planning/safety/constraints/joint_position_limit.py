@@ -23,6 +23,14 @@ from planning.safety.config import JointPositionLimitConfig
 
 
 
+def braking_speeds(q: np.ndarray, limits, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(down, up): per joint, the largest speed towards q_min and towards q_max
+    from which one step and then a stop at a_max stay within the limits (0 at or
+    outside a limit)."""
+    room = np.concatenate([q - limits.q_min, limits.q_max - q])             # down, up
+    return tuple(np.split(braking_speed(room, np.concatenate([limits.a_max, limits.a_max]), dt), 2))
+
+
 class JointPositionLimit(JointBoxConstraint):
     name = "joint_position_limit"
 
@@ -32,8 +40,7 @@ class JointPositionLimit(JointBoxConstraint):
 
     def bounds(self, state: StepState):
         lim = state.limits
-        room = np.concatenate([lim.q_max - state.q, state.q - lim.q_min])       # up, down
-        up, down = np.split(braking_speed(room, np.concatenate([lim.a_max, lim.a_max]), state.dt), 2)
+        down, up = braking_speeds(state.q, lim, state.dt)
         # Outside a limit the room is 0: the bound asks to move back in.
         hi = np.where(state.q <= lim.q_max, up, (lim.q_max - state.q) / state.dt)
         lo = np.where(state.q >= lim.q_min, -down, (lim.q_min - state.q) / state.dt)
