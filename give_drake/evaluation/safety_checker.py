@@ -31,22 +31,27 @@ frozen; a violation is d' < -``approach_speed``.  A person can walk into a robot
 at rest or one backing away (ISO/TS 15066's speed-and-separation monitoring asks
 only that the robot not drive into them); those contacts are counted apart
 (``human_contact_not_approaching``).  Of the approaching ones,
-``human_contact_approaching_at_braking_limit`` counts the steps where some
-closing contact would still close one step later whatever the arm did within
-its braking acceleration (``SafetyThresholds.braking_acceleration``, per
-joint): the arm moves into it too fast to stop closing it in one step.  They
-stay violations; the count only says how many of them no action at that step
-could have avoided.  Contacts are judged on the right arm (the bodies the
+``human_contact_approaching_at_braking_limit`` counts the steps where no arm
+velocity reachable in one step within the braking acceleration
+(``SafetyThresholds.braking_acceleration``, per joint) keeps every contact of
+that step from closing (a small feasibility LP over all of them together: with
+two contacts on either side of a link, stopping one by driving into the other
+is no way out).  They stay violations; the count only says how many of them no
+action at that step could have avoided.  Contacts are judged on the right arm (the bodies the
 safety filter moves); a hand that touches a part of the robot no joint command
 moves (chest, head, base, the other arm) is counted apart
 (``human_contact_fixed_body``, its minimum ``min_human_fixed_body_distance``).
 Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
 or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
-human touches the arm (this step or the last) are a push, counted apart too.
-A claimed self violation (``self``, ``self_own_arm``) while the human touches
-the robot (this step or the last) stays a violation, and ``pushed_self_steps``
-counts those steps as well.
+human pushes the robot are a push, counted apart too.  The human pushes it at a
+step when they touch (signed distance, this step or the last) or when the
+plant's contact results carry a force between them this step or within
+``SafetyThresholds.push_settle_time`` before (the arm's PD is still answering the
+push; hydroelastic contact carries force slightly before the signed distance
+reaches zero).
+A claimed self violation (``self``, ``self_own_arm``) while the human pushes
+the robot stays a violation, and ``pushed_self_steps`` counts those steps as well.
 Self clearance is split four ways: ``self`` (the right arm's forearm, wrist and
 gripper -- links 4-6, gripper, pads -- against the torso, head, base and left
 arm: the gripper-vs-chest/head part is what the filter models), ``self_own_arm``
@@ -69,6 +74,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
+from scipy.optimize import linprog
 
 from give_drake.common.paths import R1_LITE_URDF, add_give_models_package
 from give_drake.station.builder import proximity_geometries
@@ -92,6 +98,7 @@ class SafetyThresholds:
     near_human: float = 0.05         # m: a step "near" the human (the filter's d_min)
     stopped_speed: float = 0.05      # rad/s: the arm is at rest when every joint is slower
     braking_acceleration: float = 4.0  # rad/s^2: the arm's configured limit (ArmLimitsConfig)
+    push_settle_time: float = 0.03   # s after the human's last contact force the PD still answers it
 
 
 def _right_arm_bodies(plant, robot) -> list:
@@ -221,6 +228,7 @@ class SafetyChecker:
         self.counts = _Counts()
         self._last_v = None
         self._touching = False
+        self._since_push = np.inf          # s since the human last pushed the robot
 
     def _classify(self, inspector) -> None:
         plant = self._plant
@@ -240,7 +248,7 @@ class SafetyChecker:
         if self._inspector is None:
             self._classify(query.inspector())
         best = {"human": QUERY_DISTANCE, "human_fixed_body": QUERY_DISTANCE, "table": QUERY_DISTANCE}
-        closing, at_limit = 0.0, False
+        closing, contacts = 0.0, []
         for pair in query.ComputeSignedDistancePairwiseClosestPoints(QUERY_DISTANCE):
             robot_is_a = pair.id_A in self._robot_ids
             if not robot_is_a and pair.id_B not in self._robot_ids:
@@ -254,16 +262,32 @@ class SafetyChecker:
                         continue
                     best[name] = min(best[name], pair.distance)
                     if name == "human" and pair.distance < self.thresholds.human_clearance:
-                        rate, best_rate = self._robot_rate(query, pair, robot_is_a, plant_context)
+                        rate, g = self._robot_rate(query, pair, robot_is_a, plant_context)
                         closing = min(closing, rate)
-                        at_limit |= best_rate < -self.thresholds.approach_speed
-        return best, closing, at_limit
+                        contacts.append((rate, g))
+        return best, closing, bool(contacts) and not self._can_stop_closing(contacts)
 
-    def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> tuple[float, float]:
-        """(d'_R, its best value one braking step later): d'_R = n . v_R (robot is
-        A) or -n . v_R, the robot's share of d'; with g = +-n^T J over the arm's
-        joints, the largest d'_R any arm velocity within the braking
-        acceleration reaches in one step is  d'_R + |g| . (a_brake dt)."""
+    def _can_stop_closing(self, contacts: list) -> bool:
+        """Whether one arm velocity reachable within one braking step keeps every
+        contact from closing: a feasibility LP over the velocity change dv,
+
+            |dv_j| <= a_brake dt,   d'_R,i + g_i . dv >= -approach_speed   (every contact i).
+
+        Judged together, not per contact: stopping one contact by driving into
+        another is not avoiding it."""
+        th = self.thresholds
+        rates = np.array([rate for rate, _ in contacts])
+        if np.all(rates >= -th.approach_speed):
+            return True
+        G = np.array([g for _, g in contacts])
+        reach = th.braking_acceleration * self.dt
+        result = linprog(np.zeros(G.shape[1]), A_ub=-G, b_ub=rates + th.approach_speed,
+                         bounds=[(-reach, reach)] * G.shape[1], method="highs")
+        return result.status == 0
+
+    def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> tuple[float, np.ndarray]:
+        """(d'_R, g): d'_R = n . v_R (robot is A) or -n . v_R, the robot's share of
+        d', and g = +-n^T J over the arm's joints, so that d'_R = g . v_arm."""
         plant, inspector = self._plant, query.inspector()
         gid = pair.id_A if robot_is_a else pair.id_B
         p_G = pair.p_ACa if robot_is_a else pair.p_BCb
@@ -274,8 +298,7 @@ class SafetyChecker:
             plant.world_frame(), plant.world_frame())
         v_arm = plant.GetVelocities(plant_context)[self._v_index]   # what the filter commands
         g = (1.0 if robot_is_a else -1.0) * (pair.nhat_BA_W @ J)[self._v_index]
-        rate = float(g @ v_arm)
-        return rate, rate + float(np.abs(g).sum()) * self.thresholds.braking_acceleration * self.dt
+        return float(g @ v_arm), g
 
     def sample(self, root_context, diagnostics=None) -> None:
         """Check the state in ``root_context``; ``diagnostics`` (the filter's
@@ -295,7 +318,8 @@ class SafetyChecker:
         c.human_contact_fixed_body += distance["human_fixed_body"] < th.human_clearance
         c.min_table_distance = min(c.min_table_distance, distance["table"])
         c.violations["table"] += distance["table"] < th.table_clearance
-        pushed = touching or self._touching
+        pushed_recently = self._pushed_recently(plant_context)     # updated every step
+        pushed = touching or self._touching or pushed_recently
         self._check_self(plant.GetPositions(plant_context, self._robot), pushed)
         self._check_joints(q, v, pushed)
         self._touching = touching
@@ -303,6 +327,34 @@ class SafetyChecker:
             for name in diagnostics.active:
                 c.filter_active_steps[name] = c.filter_active_steps.get(name, 0) + 1
             c.safe_stops += bool(diagnostics.safe_stop_reason)
+
+    def _pushed_recently(self, plant_context) -> bool:
+        """Whether the human's contact force on the robot acted this step or within
+        ``push_settle_time`` before it (the plant's contact results: hydroelastic
+        contact carries force a little before the signed distance reaches zero)."""
+        if self._human_force_on_robot(plant_context) > 0.0:
+            self._since_push = 0.0
+        else:
+            self._since_push += self.dt
+        return self._since_push <= self.thresholds.push_settle_time + 1e-9
+
+    def _human_force_on_robot(self, plant_context) -> float:
+        """Total contact force magnitude (N) between the human and the robot in the
+        plant's last step (its contact results are sampled at its own steps)."""
+        results = self._plant.get_contact_results_output_port().Eval(plant_context)
+        human, total = self._ids["human"], 0.0
+        pairs = []
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pairs.append((info.point_pair().id_A, info.point_pair().id_B, info.contact_force()))
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            pairs.append((surface.id_M(), surface.id_N(), info.F_Ac_W().translational()))
+        for a, b, force in pairs:
+            if (a in self._robot_ids and b in human) or (b in self._robot_ids and a in human):
+                total += float(np.linalg.norm(force))
+        return total
 
     def _check_self(self, q_robot: np.ndarray, pushed: bool) -> None:
         c, th = self.counts, self.thresholds

@@ -4,23 +4,32 @@ a joint past its URDF stop, and a gripper inside the table."""
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from give_drake.diagram.builder import MakeGiveDiagram
 from give_drake.evaluation.closed_loop_safety import closed_loop_scenario
-from give_drake.evaluation.safety_checker import SafetyChecker
+from give_drake.evaluation.safety_checker import SafetyChecker, SafetyThresholds
 from give_drake.station.human_model import human_position_indices
 from planning.robot_model import ArmModel, arm_joint_names
 
 
 @pytest.fixture(scope="module")
-def plant_and_context():
+def give_and_context():
     scenario = closed_loop_scenario()
     scenario.policy.backend = "none"
     give = MakeGiveDiagram(scenario)
-    return give.plant, give.diagram.CreateDefaultContext()
+    return give, give.diagram.CreateDefaultContext()
 
 
-def sample(plant, root, arm_q=None, arm_v=None, wrist=None):
+@pytest.fixture(scope="module")
+def plant_and_context(give_and_context):
+    give, context = give_and_context
+    return give.plant, context
+
+
+def set_state(plant, root, arm_q=None, arm_v=None, wrist=None):
+    """The right arm's q, v and the human's wrist position; everything else at
+    the context's positions and zero velocity."""
     ctx = plant.GetMyMutableContextFromRoot(root)
     robot = plant.GetModelInstanceByName("r1_lite")
     joints = [plant.GetJointByName(n, robot) for n in arm_joint_names("right")]
@@ -35,6 +44,10 @@ def sample(plant, root, arm_q=None, arm_v=None, wrist=None):
         q[human_position_indices(plant, human)[:3]] = wrist
     plant.SetPositions(ctx, q)
     plant.SetVelocities(ctx, v)
+
+
+def sample(plant, root, arm_q=None, arm_v=None, wrist=None):
+    set_state(plant, root, arm_q, arm_v, wrist)
     checker = SafetyChecker(plant)
     checker.sample(root)
     return checker.report()
@@ -124,3 +137,40 @@ def test_a_self_violation_while_the_hand_touches_is_also_counted_as_pushed(plant
     assert alone["violations"]["self"] == touched["violations"]["self"] == 1
     assert alone["min_human_distance"] > 0.05 and touched["min_human_distance"] < 0.0
     assert (alone["pushed_self_steps"], touched["pushed_self_steps"]) == (0, 1)
+
+
+def test_contacts_are_judged_together_at_the_braking_limit():
+    """Two contacts on either side of one joint's motion, each closing at 2 cm/s:
+    one braking step (4 rad/s^2 x 10 ms = 0.04 rad/s) could stop either alone, not
+    both; a single such contact is avoidable."""
+    checker = SafetyChecker.__new__(SafetyChecker)
+    checker.thresholds, checker.dt = SafetyThresholds(), 0.01
+    e0 = np.eye(6)[0]
+    assert checker._can_stop_closing([(-0.02, e0)])
+    assert not checker._can_stop_closing([(-0.02, e0), (-0.02, -e0)])
+    assert checker._can_stop_closing([(-0.02, e0), (0.05, -e0)])     # the other side opening fast
+
+
+def test_an_acceleration_soon_after_a_push_is_counted_as_pushed(give_and_context):
+    """The hand on the gripper, then away: an acceleration while the PD still
+    answers the contact force (within push_settle_time, 30 ms) is a push even when
+    the hand no longer touches; one 40 ms after the last contact force is a
+    violation.  The plant reports contact forces at its steps (sampled output
+    ports), so the two states the force is read from are simulated one step."""
+    give, root = give_and_context
+    plant, simulator = give.plant, Simulator(give.diagram, root)
+    arm = ArmModel("right")
+    on_gripper = arm.tcp_pose(arm.q_home).translation + np.array([0.0, 0.03, 0.0])
+    away = np.array([1.6, 0.0, 1.0])
+    jolt = np.array([0.0, 0.0, 0.0, 0.2, 0.0, 0.0])          # 20 rad/s^2 over one 10 ms step
+    checker = SafetyChecker(plant)
+    # t = 0: contact force; 10 ms: away; 20, 30 ms: jolts within the settle time; 40 ms: after it.
+    for k, (wrist, v) in enumerate([(on_gripper, 0 * jolt), (away, 0 * jolt), (away, jolt),
+                                    (away, 0 * jolt), (away, jolt)]):
+        if k < 2:
+            set_state(plant, root, arm_q=arm.q_home, wrist=wrist)
+            simulator.AdvanceTo(root.get_time() + plant.time_step())
+        set_state(plant, root, arm_q=arm.q_home, arm_v=v, wrist=wrist)
+        checker.sample(root)
+    assert checker.counts.pushed_acceleration_steps == 2
+    assert checker.counts.violations["joint_acceleration"] == 1
