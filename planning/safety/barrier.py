@@ -61,15 +61,18 @@ RELAX_FRACTION = 0.8
 
 
 def relax_to_reachable(lower: np.ndarray, gradients: np.ndarray, v_prev: np.ndarray,
-                       a_max: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+                       a_max: np.ndarray, dt: float,
+                       fraction: float = RELAX_FRACTION) -> tuple[np.ndarray, np.ndarray]:
     """Return (lower', relaxed mask): a row asking for more than the acceleration
-    limit reaches asks for RELAX_FRACTION of the reachable change instead (not
-    all of it, which would leave the solver a single point)."""
+    limit reaches asks for ``fraction`` of the reachable change instead (not
+    all of it, which would leave the solver a single point).  Each row's
+    reachable change is its own: rows that pull different joints can each be
+    met alone and not together, which a smaller fraction makes rarer."""
     now, reach = gradients @ v_prev, np.abs(gradients) @ (a_max * dt)
     relaxed = lower > now + reach                        # now + reach = reachable_rate_max
     if not relaxed.any():
         return lower, relaxed
-    return np.where(relaxed, now + RELAX_FRACTION * reach, lower), relaxed
+    return np.where(relaxed, now + fraction * reach, lower), relaxed
 
 
 def validate_barrier_config(config: BarrierConfig, dt: float, owner: str) -> None:

@@ -12,7 +12,16 @@ measured state when that is more than ``resync_tolerance`` away.  The
 regulariser pulls towards the previous velocity, so it adds no bias in steady
 motion.
 
-Fallback: if the QP is infeasible or unsolved, it is solved once more with
+Relaxed rows asking less: a barrier row asking for more than one step can
+reach asks for RELAX_FRACTION of its own reachable change; rows that pull
+different joints can each get that alone but not together.  So if the QP is
+infeasible or unsolved while some row was relaxed, it is solved once more with
+the relaxed rows asking for RETRY_RELAX_FRACTION instead (diagnostics.fallback =
+"relaxed rows ask less"), every barrier still hard and recovering.  Without it
+the arm could stay parked inside a clearance in the next fallback, which only
+asks "do not get worse" (found on a new CPU: 9.7 mm from the chest, 15 mm inside).
+
+Fallback: if the QP is still infeasible or unsolved, it is solved once more with
 violated barriers asking only "do not get worse" (no recovery) and the
 speed-separation slack freed (diagnostics.fallback says so).
 
@@ -110,11 +119,12 @@ from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import PalmFunnelConfig, ReleaseFunnel
 from planning.safety.qp import OsqpConfig, SafetyQp
 from planning.safety.spheres import ARM_SPHERES, RobotSpheres
-from planning.safety.barrier import validate_barrier_config
+from planning.safety.barrier import RELAX_FRACTION, validate_barrier_config
 from planning.safety.config import SafetyFilterConfig
 
 
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
+RETRY_RELAX_FRACTION = 0.2  # of its reachable change a relaxed row asks for when the first QP fails
 SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
 SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
@@ -469,6 +479,16 @@ class SafetyFilter:
         c[:NV], c[SLACK] = -2.0 * (w * v_ref + cfg.regularization * memory.v), cfg.speed_separation.slack_linear_weight
         result = self.qp.solve(c, *self.assemble(state, context))
         fallback = ""
+        if not result.accepted and self._any_relaxed():
+            # Relaxed rows each ask for most of their OWN reachable change, which
+            # rows pulling different joints cannot all get at once: ask for less.
+            context.relax_fraction = RETRY_RELAX_FRACTION
+            context.cache.clear()
+            retry = self.qp.solve(c, *self.assemble(state, context))
+            retry.solve_time += result.solve_time
+            retry.iterations += result.iterations
+            result, fallback = retry, "relaxed rows ask less"
+            context.relax_fraction = RELAX_FRACTION
         if not result.accepted:
             # Recoveries of several violated barriers can conflict: without
             # them the arm at least makes nothing worse; and the speed limit
@@ -499,6 +519,9 @@ class SafetyFilter:
         diag = self._diagnostics(result, state, context, resynced, blocked)
         diag.fallback = fallback
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
+
+    def _any_relaxed(self) -> bool:
+        return any(c.relaxed.any() for c in self.row_constraints)
 
     def _least_shortfall(self, state: StepState, context: StepContext, last_pass: bool = False):
         """The last-resort QP (module docstring): the human rows share sigma, and

@@ -74,4 +74,5 @@ class AbovePalm(Constraint):
         grads = np.array([g for _, g in parts]) @ jac
         A[:k, :NV] = grads
         bound = barrier_rate_lower_bound(values - cfg.barrier.margin, cfg.barrier, state.dt, context.recover)
-        lo[:k], self.relaxed[:k] = relax_to_reachable(bound, grads, state.v_prev, state.limits.a_max, state.dt)
+        lo[:k], self.relaxed[:k] = relax_to_reachable(bound, grads, state.v_prev, state.limits.a_max, state.dt,
+                                                      context.relax_fraction)

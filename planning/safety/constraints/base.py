@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planning.robot_model import GRIPPER_OPEN, ArmLimits
+from planning.safety.barrier import RELAX_FRACTION
 from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import ReleaseFunnel
 from planning.safety.spheres import SphereState
@@ -48,6 +49,7 @@ class StepContext:
     exempt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))   # (M,) spheres exempt from human clearance
     sphere_active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (M,) False for the fruit when nothing is held
     recover: bool = True                   # False: violated barriers only must not get worse
+    relax_fraction: float = RELAX_FRACTION  # of its reachable change a relaxed row asks for (barrier)
     anticipate: bool = False               # human spheres inflated by speed x look-ahead (human_clearance)
     last_resort: bool = False              # the filter's least-shortfall QP (self clearance adds the arm's links)
     cache: dict = field(default_factory=dict)   # per-step values shared between constraints

@@ -54,4 +54,5 @@ class SphereBoxClearance(Constraint):
                                          context.recover)
         self.relaxed = np.zeros(self.num_rows, dtype=bool)
         A[use, :NV] = grads
-        lo[use], self.relaxed[use] = relax_to_reachable(bound, grads, state.v_prev, state.limits.a_max, state.dt)
+        lo[use], self.relaxed[use] = relax_to_reachable(bound, grads, state.v_prev, state.limits.a_max, state.dt,
+                                                        context.relax_fraction)

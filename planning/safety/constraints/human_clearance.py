@@ -113,10 +113,11 @@ class HumanClearance(Constraint):
         if context.funnel is not None and context.exempt.any():
             self._funnel_rows(state, context, A, lo)
 
-    def _set_rows(self, state, rows, grads, bounds, A, lo) -> None:
+    def _set_rows(self, state, context, rows, grads, bounds, A, lo) -> None:
         """Write barrier rows, each bound relaxed to what the arm can reach."""
         A[rows, :NV] = grads
-        lo[rows], self.relaxed[rows] = relax_to_reachable(bounds, grads, state.v_prev, state.limits.a_max, state.dt)
+        lo[rows], self.relaxed[rows] = relax_to_reachable(bounds, grads, state.v_prev, state.limits.a_max,
+                                                          state.dt, context.relax_fraction)
 
     def _clearance_rows(self, state, context, A, lo):
         cfg = self.config
@@ -135,7 +136,7 @@ class HumanClearance(Constraint):
         drift = np.einsum("ri,ri->r", n, context.human_velocities[point_idx])
         bounds = barrier_rate_lower_bound(d[use] - cfg.d_min - cfg.barrier.margin,
                                           cfg.barrier, state.dt, context.recover) + drift
-        self._set_rows(state, rows, grad, bounds, A, lo)
+        self._set_rows(state, context, rows, grad, bounds, A, lo)
 
     def _pair_rows(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Sphere and row of each (sphere, j-th nearest point) pair, j < k, sphere-major."""
@@ -150,4 +151,4 @@ class HumanClearance(Constraint):
         bounds = barrier_rate_lower_bound(np.array([floor, wall]) - self.config.barrier.margin,
                                           self.config.barrier, state.dt, context.recover)
         rows = np.array([self.num_rows - 2, self.num_rows - 1])
-        self._set_rows(state, rows, np.array([floor_grad, wall_grad]) @ jac, bounds, A, lo)
+        self._set_rows(state, context, rows, np.array([floor_grad, wall_grad]) @ jac, bounds, A, lo)

@@ -182,7 +182,7 @@ class OwnArmClearance(Constraint):
         bound = barrier_rate_lower_bound(distances - cfg.margin - cfg.barrier.margin, cfg.barrier,
                                          state.dt, context.recover)
         lower, self.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev,
-                                                       state.limits.a_max, state.dt)
+                                                       state.limits.a_max, state.dt, context.relax_fraction)
         # Unit rows (the same half-spaces): pairs with long and short lever arms
         # weigh alike in OSQP's scaling.
         A[rows, :NV] = grads / norms[:, None]

@@ -278,15 +278,16 @@ def rushing_into_the_chest(arm):
     return q, -0.6 * g / np.linalg.norm(g)
 
 
-def test_a_step_no_hard_row_allows_is_answered_by_the_last_pass_not_a_blind_brake(arm):
-    """Inside the chest clearance and still rushing in: "no worse" needs more
-    deceleration than one step has, so every pass with the self rows hard is
-    infeasible.  The last pass softens them too and brakes along the barrier
-    instead of per joint (the blind safe stop, what the filter did before):
-    the gripper comes within 0.5 mm of the blind brake's closest approach (the
-    QP makes the largest linearised shortfall smallest, not this one distance;
-    measured 0.05 mm closer) and then backs out of the clearance, where the
-    safe stop would hold it inside."""
+def test_a_step_rushing_into_the_chest_is_answered_by_a_fallback_qp_not_a_blind_brake(arm):
+    """Inside the chest clearance and still rushing in: several self rows ask
+    for more deceleration than one step has, each relaxed to most of its own
+    reachable change, and together they are infeasible.  A fallback QP (the
+    relaxed rows asking less, or the last pass that softens them) brakes along
+    the barrier instead of per joint (the blind safe stop, what the filter did
+    before): the gripper comes within 0.5 mm of the blind brake's closest
+    approach and then backs out of the clearance, where the safe stop would
+    hold it inside.  (Before the relaxed-rows retry, on the AMD box, the
+    filter stayed in "no recovery" at 9.7 mm, 15 mm inside the clearance.)"""
     q0, v0 = rushing_into_the_chest(arm)
     d = chest_clearance(arm)
     filt = SafetyFilter(arm)
@@ -304,7 +305,7 @@ def test_a_step_no_hard_row_allows_is_answered_by_the_last_pass_not_a_blind_brak
         brake_q = brake_q + brake_v * DT
         filtered.append(d(q))
         braked.append(d(brake_q))
-    assert fallbacks[0] == "least shortfall, every barrier"
+    assert fallbacks[0] in ("relaxed rows ask less", "least shortfall, every barrier")
     assert min(filtered) >= min(braked) - 5e-4
     assert filtered[-1] > braked[-1] + 0.015
 
@@ -339,13 +340,15 @@ def recorded_steps(name="last_pass_benign_steps.json"):
 
 def test_a_benign_carry_that_needs_the_last_pass_is_answered_not_braked_blind(arm):
     """Recorded from a grounded episode: a carried carrot meets a palm raised at
-    0.93 m/s.  Every step falls to the last least-shortfall pass; the third needed
-    more than the first passes' 1000 OSQP iterations and was a safe stop."""
+    0.93 m/s.  Every step fell to the last least-shortfall pass; the third needed
+    more than the first passes' 1000 OSQP iterations and was a safe stop.  Now
+    each is answered by a fallback QP (the relaxed rows asking less, which keeps
+    the barriers hard, or that last pass)."""
     config, steps = recorded_steps()
     assert steps[-1][2]["safe_stop_reason"] == "qp maximum iterations reached"     # what the episode did
     filt = SafetyFilter(arm, config)
     for memory, inputs, recorded in steps:
         out, _ = filt.compute(memory, inputs)
         assert out.diagnostics.safe_stop_reason == ""
-        assert out.diagnostics.fallback == "least shortfall, every barrier"
+        assert out.diagnostics.fallback in ("relaxed rows ask less", "least shortfall, every barrier")
         assert np.all(np.abs(out.v - memory.v) <= arm.limits.a_max * config.dt + 1e-9)
