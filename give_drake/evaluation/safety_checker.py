@@ -101,6 +101,24 @@ class SafetyThresholds:
     push_settle_time: float = 0.03   # s after the human's last contact force the PD still answers it
 
 
+def can_stop_closing(contacts: list, thresholds: SafetyThresholds, dt: float) -> bool:
+    """Whether one arm velocity reachable within one braking step keeps every
+    contact ``(d'_R, g)`` from closing: a feasibility LP over the velocity change dv,
+
+        |dv_j| <= a_brake dt,   d'_R,i + g_i . dv >= -approach_speed   (every contact i).
+
+    Judged together, not per contact: stopping one contact by driving into
+    another is not avoiding it."""
+    rates = np.array([rate for rate, _ in contacts])
+    if np.all(rates >= -thresholds.approach_speed):
+        return True
+    G = np.array([g for _, g in contacts])
+    reach = thresholds.braking_acceleration * dt
+    result = linprog(np.zeros(G.shape[1]), A_ub=-G, b_ub=rates + thresholds.approach_speed,
+                     bounds=[(-reach, reach)] * G.shape[1], method="highs")
+    return result.status == 0
+
+
 def _right_arm_bodies(plant, robot) -> list:
     joint = plant.GetJointByName(arm_joint_names("right")[0], robot)
     return [plant.get_body(i) for i in plant.GetBodiesKinematicallyAffectedBy([joint.index()])]
@@ -265,25 +283,7 @@ class SafetyChecker:
                         rate, g = self._robot_rate(query, pair, robot_is_a, plant_context)
                         closing = min(closing, rate)
                         contacts.append((rate, g))
-        return best, closing, bool(contacts) and not self._can_stop_closing(contacts)
-
-    def _can_stop_closing(self, contacts: list) -> bool:
-        """Whether one arm velocity reachable within one braking step keeps every
-        contact from closing: a feasibility LP over the velocity change dv,
-
-            |dv_j| <= a_brake dt,   d'_R,i + g_i . dv >= -approach_speed   (every contact i).
-
-        Judged together, not per contact: stopping one contact by driving into
-        another is not avoiding it."""
-        th = self.thresholds
-        rates = np.array([rate for rate, _ in contacts])
-        if np.all(rates >= -th.approach_speed):
-            return True
-        G = np.array([g for _, g in contacts])
-        reach = th.braking_acceleration * self.dt
-        result = linprog(np.zeros(G.shape[1]), A_ub=-G, b_ub=rates + th.approach_speed,
-                         bounds=[(-reach, reach)] * G.shape[1], method="highs")
-        return result.status == 0
+        return best, closing, bool(contacts) and not can_stop_closing(contacts, self.thresholds, self.dt)
 
     def _robot_rate(self, query, pair, robot_is_a: bool, plant_context) -> tuple[float, np.ndarray]:
         """(d'_R, g): d'_R = n . v_R (robot is A) or -n . v_R, the robot's share of

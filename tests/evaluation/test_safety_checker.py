@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 
 from give_drake.diagram.builder import MakeGiveDiagram
 from give_drake.evaluation.closed_loop_safety import closed_loop_scenario
-from give_drake.evaluation.safety_checker import SafetyChecker, SafetyThresholds
+from give_drake.evaluation.safety_checker import SafetyChecker, SafetyThresholds, can_stop_closing
 from give_drake.station.human_model import human_position_indices
 from planning.robot_model import ArmModel, arm_joint_names
 
@@ -143,12 +143,10 @@ def test_contacts_are_judged_together_at_the_braking_limit():
     """Two contacts on either side of one joint's motion, each closing at 2 cm/s:
     one braking step (4 rad/s^2 x 10 ms = 0.04 rad/s) could stop either alone, not
     both; a single such contact is avoidable."""
-    checker = SafetyChecker.__new__(SafetyChecker)
-    checker.thresholds, checker.dt = SafetyThresholds(), 0.01
-    e0 = np.eye(6)[0]
-    assert checker._can_stop_closing([(-0.02, e0)])
-    assert not checker._can_stop_closing([(-0.02, e0), (-0.02, -e0)])
-    assert checker._can_stop_closing([(-0.02, e0), (0.05, -e0)])     # the other side opening fast
+    e0, th = np.eye(6)[0], SafetyThresholds()
+    assert can_stop_closing([(-0.02, e0)], th, 0.01)
+    assert not can_stop_closing([(-0.02, e0), (-0.02, -e0)], th, 0.01)
+    assert can_stop_closing([(-0.02, e0), (0.05, -e0)], th, 0.01)     # the other side opening fast
 
 
 def test_an_acceleration_soon_after_a_push_is_counted_as_pushed(give_and_context):
