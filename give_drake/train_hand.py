@@ -26,7 +26,7 @@ from pathlib import Path
 from give_drake.common.records import new_run_dir
 from give_drake.perception.hand_net import (CROP_SCALE, CROP_SIZE, DETECT_H, DETECT_W,
                                             HEATMAP_SIZE, load_networks, save_weights)
-from give_drake.perception.weights_manifest import MANIFEST_NAME, WeightsFileError
+from give_drake.common.weights_manifest import MANIFEST_NAME, WeightsFileError
 from give_drake.training.hand_data import HandDataConfig, build_dataset
 from give_drake.training.hand_training import train_both
 from give_drake.training.participants import TRAINING_SEEDS

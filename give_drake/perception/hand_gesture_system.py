@@ -112,7 +112,7 @@ class LearnedBackend:
     def __init__(self, config: PerceptionConfig):
         from give_drake.perception.hand_net import HandNet, HandTracker, TrackerThresholds
 
-        from give_drake.perception.weights_manifest import WeightsFileError
+        from give_drake.common.weights_manifest import WeightsFileError
         from give_drake.scenario.config import ScenarioError
 
         if config.torch_threads > 0:

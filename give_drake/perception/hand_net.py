@@ -34,7 +34,7 @@ Weights are one ``torch.save`` dict (fp16 tensors, plain metadata) loaded with
 ``torch.load(weights_only=True)``: {"detector": state_dict, "keypoints":
 state_dict, "meta": {...}}.  ``save_weights`` records the file's size and
 SHA-256 in the ``weights_manifest.json`` beside it, and ``load_networks``
-checks them before loading (``perception.weights_manifest``): a missing,
+checks them before loading (``common.weights_manifest``): a missing,
 truncated, corrupted or unlisted file raises ``WeightsFileError`` with one line
 naming the file and what to do.
 """
@@ -49,7 +49,9 @@ from torch import nn
 from torch.nn import functional as F
 
 from give_drake.common.hand_types import NUM_KEYPOINTS
-from give_drake.perception.weights_manifest import WeightsFileError, check_weights, record_weights
+from give_drake.common.weights_manifest import WeightsFileError, check_weights, record_weights
+
+RETRAIN = "python -m give_drake.train_hand"
 
 IMAGE_WIDTH = 640                # frame width the extents are measured at
 DETECT_W, DETECT_H = 160, 120
@@ -235,8 +237,8 @@ def load_networks(path) -> tuple[HandDetector, KeypointNet, dict]:
     """Both networks in eval mode (float32) from a weights file that matches its
     manifest (WeightsFileError otherwise)."""
     path = Path(path)
-    check_weights(path)
-    redo = "restore it from git or retrain with `python -m give_drake.train_hand`"
+    check_weights(path, retrain=RETRAIN)
+    redo = f"restore it from git or retrain with `{RETRAIN}`"
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 -- torch's own text would suggest unsafe loading

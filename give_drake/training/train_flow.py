@@ -2,6 +2,7 @@
 
     OUT/checkpoint.pt    latest state: weights, optimizer, step, losses (resumable)
     OUT/policy.pt        the final weights alone (float32); policy_fp16.pt: float16
+    OUT/weights_manifest.json  size and SHA-256 of both (``common.weights_manifest``)
     OUT/log.jsonl        every ``log_every`` steps: step, mean train loss since the last
                          line, val loss (every ``val_every`` steps, else null), wall s
     OUT/curve.png        training and validation loss against the step
@@ -31,6 +32,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from give_drake.common.weights_manifest import record_weights
 from give_drake.policy.flow.checkpoint import load_policy, read_checkpoint, save_checkpoint
 from give_drake.policy.flow.configuration_flow import (FlowPolicyConfig, config_from_dict,
                                                        config_to_dict)
@@ -236,9 +238,12 @@ class Trainer:
                         self.base_instruction, training, action_step=1.0 / self.reader.fps)
 
     def save_final(self) -> None:
+        """Both final files, each with its entry in the run folder's weights manifest
+        (so a copy into ``models/`` is checked like the shipped weights)."""
         for name, half in ((FINAL, False), (FINAL_FP16, True)):
             save_checkpoint(self.out / name, self.model, self.vocabulary,
                             self.base_instruction, half=half, action_step=1.0 / self.reader.fps)
+            record_weights(self.out / name)
 
 
 def train(opts: TrainOptions, reader, config: FlowPolicyConfig | None = None) -> dict:

@@ -11,7 +11,7 @@ from give_drake.perception.hand_net import (CROP_SIZE, HEATMAP_SIZE, HandDetecto
                                  crop_frame, crop_to_cells, keypoint_box, keypoint_confidence,
                                  load_networks, save_weights, soft_argmax, to_tensor)
 from give_drake.common.paths import MODELS_DIR
-from give_drake.perception.weights_manifest import WeightsFileError, record_weights
+from give_drake.common.weights_manifest import WeightsFileError, record_weights
 
 WEIGHTS = MODELS_DIR / "hand_net.pt"
 

@@ -8,7 +8,7 @@ import torch
 
 from give_drake.perception.hand_net import load_networks
 from give_drake.common.paths import MODELS_DIR
-from give_drake.perception.weights_manifest import (MANIFEST_NAME, WeightsFileError,
+from give_drake.common.weights_manifest import (MANIFEST_NAME, WeightsFileError,
                                                     check_weights, file_digest, record_weights)
 
 SHIPPED = MODELS_DIR / "hand_net.pt"

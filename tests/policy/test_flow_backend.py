@@ -10,6 +10,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from give_drake.common.paths import DEFAULT_SCENARIO
 from give_drake.policy.flow.checkpoint import save_checkpoint
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
+from give_drake.common.weights_manifest import WeightsFileError, record_weights
 from give_drake.policy.flow.flow_backend import FlowBackend
 from give_drake.policy.flow.modeling_flow import FlowPolicy
 from give_drake.policy.flow.processor_flow import WordVocabulary
@@ -111,6 +112,19 @@ def test_reset_makes_chunks_repeat(tmp_path):
     assert not np.allclose(backend.act(obs).tcp_positions, first.tcp_positions)   # new noise
     backend.reset()
     np.testing.assert_allclose(backend.act(obs).tcp_positions, first.tcp_positions)
+
+
+def test_a_listed_checkpoint_that_changed_is_refused_in_one_line(tmp_path):
+    path = _checkpoint(tmp_path)
+    record_weights(path)
+    FlowBackend(path)                                # listed and intact: loads
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x5A
+    path.write_bytes(bytes(data))
+    with pytest.raises(WeightsFileError) as error:
+        FlowBackend(path)
+    message = str(error.value)
+    assert "SHA-256 differs" in message and "give_drake.train" in message and "\n" not in message
 
 
 def test_a_scenario_drawing_another_overlay_is_refused(scenario_and_plant, tmp_path):

@@ -8,6 +8,7 @@ import torch
 
 from flow_dataset import BASE, SIP, open_reader, write_dataset
 from give_drake import train as train_cli
+from give_drake.common.weights_manifest import file_digest
 from give_drake.policy.flow.checkpoint import load_policy
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary
@@ -94,6 +95,9 @@ def test_tiny_run_writes_a_loadable_checkpoint(run):
     out = opts.out
     for name in ("checkpoint.pt", "policy.pt", "policy_fp16.pt", "curve.png", "train.json"):
         assert (out / name).is_file(), name
+    listed = json.loads((out / "weights_manifest.json").read_text())["files"]
+    assert sorted(listed) == ["policy.pt", "policy_fp16.pt"]
+    assert listed["policy_fp16.pt"] == file_digest(out / "policy_fp16.pt")
     log = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert [row["step"] for row in log] == [50, 100, 150, 200]
     assert [row["val_loss"] is not None for row in log] == [False, True, False, True]

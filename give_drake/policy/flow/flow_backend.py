@@ -23,11 +23,23 @@ import numpy as np
 import torch
 
 from give_drake.common.paths import MODELS_DIR, REPO_ROOT
+from give_drake.common.weights_manifest import check_weights, manifest_path, read_manifest
 from give_drake.policy.flow.checkpoint import load_policy
 from give_drake.policy.flow.processor_flow import resize_rgb
 from planning.action_chunk import ActionChunk
 
 DEFAULT_CHECKPOINT = MODELS_DIR / "flow_give.pt"
+RETRAIN = "python -m give_drake.train"
+
+
+def check_listed_weights(path: Path) -> None:
+    """Shipped weights (under ``models/``) must match their manifest entry; elsewhere a
+    file is checked when the manifest beside it lists it (``train`` writes one)."""
+    path = Path(path)
+    manifest = manifest_path(path)
+    shipped = path.resolve().parent == MODELS_DIR.resolve()
+    if shipped or (manifest.is_file() and path.name in read_manifest(manifest, RETRAIN)):
+        check_weights(path, retrain=RETRAIN)
 
 
 def checkpoint_path(text: str) -> Path:
@@ -46,6 +58,7 @@ class FlowBackend:
 
     def __init__(self, path: Path, vgp_mode: str | None = None, seed: int = 0,
                  threads: int = 1, euler_steps: int = 0):
+        check_listed_weights(path)
         self.model, self.vocabulary, payload = load_policy(path)
         self.path = Path(path)
         self.config = self.model.config
