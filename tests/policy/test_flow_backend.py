@@ -131,7 +131,7 @@ def test_a_scenario_drawing_another_overlay_is_refused(scenario_and_plant, tmp_p
     scenario, plant = scenario_and_plant
     assert scenario.vgp.mode == "ray"
     config = _flow(_checkpoint(tmp_path, "baseline"))
-    with pytest.raises(ValueError, match="vgp.mode 'none'.*vgp.mode 'ray'"):
+    with pytest.raises(ValueError, match=r"vgp.mode 'none'.*vgp.mode 'ray' \(add --set vgp.mode=none\)"):
         make_backend(plant, scenario, config)
     with pytest.raises(ValueError, match="no such checkpoint"):
         make_backend(plant, scenario, _flow("no/such.pt"))

@@ -66,7 +66,8 @@ class FlowBackend:
         if vgp_mode is not None and vgp_mode != self.variant.overlay:
             raise ValueError(f"policy.checkpoint {path}: variant '{self.config.variant}' was "
                              f"trained on vgp.mode '{self.variant.overlay}', but the scenario "
-                             f"draws vgp.mode '{vgp_mode}'")
+                             f"draws vgp.mode '{vgp_mode}' (add --set vgp.mode="
+                             f"{self.variant.overlay})")
         self.base_instruction = payload["base_instruction"]
         self.step = float(payload.get("action_step", 0.1))
         self.euler_steps = euler_steps or self.config.euler_steps
