@@ -93,6 +93,25 @@ def test_a_missing_camera_holds_the_robot_and_reports(scenario_and_plant, tmp_pa
     assert system.GetOutputPort("action_chunk").Eval(context).is_empty
 
 
+def test_before_the_first_camera_frame_it_holds_without_an_error(scenario_and_plant, tmp_path):
+    scenario, plant = scenario_and_plant
+    system = PolicySystem(plant, scenario, _flow(_checkpoint(tmp_path)))
+    context = system.CreateDefaultContext()
+    arm = ArmModel("right")
+    system.GetInputPort("arm_state").FixValue(context, np.r_[arm.q_home, np.zeros(6)])
+    system.GetInputPort("robot_state").FixValue(context, np.r_[np.zeros(7), arm.q_home, 0.1])
+    system.GetInputPort("instruction").FixValue(context, BASE)
+    system.GetInputPort("augmented_image").FixValue(context, ImageRgba8U(0, 0))
+    system.GetInputPort("wrist_image").FixValue(context, ImageRgba8U(0, 0))
+    Simulator(system, context).AdvanceTo(0.6)
+    assert system.GetOutputPort("policy_error").Eval(context)[0] == 0.0
+    assert system.GetOutputPort("action_chunk").Eval(context).is_empty
+    system.GetInputPort("augmented_image").FixValue(context, _image(640, 480, 90))
+    system.GetInputPort("wrist_image").FixValue(context, _image(320, 240, 30))
+    Simulator(system, context).AdvanceTo(1.2)
+    assert not system.GetOutputPort("action_chunk").Eval(context).is_empty
+
+
 def test_variants_read_their_own_instruction(tmp_path):
     obs = PolicyObservation(time=0.0, arm_q=np.zeros(6), arm_v=np.zeros(6),
                             instruction=BASE + " Gesture: pointing.")

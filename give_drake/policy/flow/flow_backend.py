@@ -7,7 +7,8 @@ phase or palm.  It resizes the images to the checkpoint's input sizes,
 tokenizes the instruction (base-instruction variants read the checkpoint's
 base task text, as in training), samples one chunk with N Euler steps from
 noise and emits it as an ``ActionChunk`` starting at the observation time,
-one waypoint per dataset frame (``action_step``, 0.1 s at 10 fps).
+one waypoint per dataset frame (``action_step``, 0.1 s at 10 fps).  Before
+both cameras have rendered their first frame it emits the hold (empty) chunk.
 
 The head image must be drawn as the checkpoint was trained: the scenario's
 ``vgp.mode`` must be the variant's overlay (checked at construction).
@@ -84,6 +85,13 @@ class FlowBackend:
             return observation.instruction
         return self.base_instruction
 
+    @staticmethod
+    def images_rendered(observation) -> bool:
+        """False before a camera's first frame (an empty image): the robot holds until
+        the policy can see (training never saw a blank frame)."""
+        images = (observation.augmented_image, observation.wrist_image)
+        return all(image is None or np.asarray(image).size > 0 for image in images)
+
     def inputs(self, observation) -> dict:
         """The model's batch of one from a PolicyObservation (non-privileged fields only)."""
         missing = [name for name in ("augmented_image", "wrist_image", "robot_state")
@@ -98,6 +106,8 @@ class FlowBackend:
                 "tokens": torch.from_numpy(tokens)[None], "state": torch.from_numpy(state)}
 
     def act(self, observation) -> ActionChunk:
+        if not self.images_rendered(observation):
+            return ActionChunk.empty(observation.time)
         with torch.inference_mode():
             chunk = self.model.sample(self.inputs(observation), self.euler_steps,
                                       generator=self._generator)[0].numpy()
