@@ -169,3 +169,8 @@ def test_the_diagram_gives_the_flow_backend_no_privileged_input(tmp_path):
         assert not policy.GetInputPort(port).HasValue(context), port
     for port in ("augmented_image", "wrist_image", "robot_state", "instruction", "arm_state"):
         assert policy.GetInputPort(port).HasValue(context), port
+
+
+def test_a_negative_noise_scale_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="policy.flow.noise_scale must be >= 0, got -0.5"):
+        FlowBackend(_checkpoint(tmp_path), noise_scale=-0.5)

@@ -42,6 +42,22 @@ def test_shapes_of_context_loss_and_sample():
     assert torch.isfinite(chunk).all()
 
 
+def test_noise_scale_is_a_sampling_temperature():
+    config = FlowPolicyConfig(**SMALL)
+    torch.manual_seed(0)
+    model = FlowPolicy(config, vocab_size=7)
+    for p in model.flow.out.parameters():           # a non-zero velocity field
+        torch.nn.init.normal_(p, std=0.3)
+    batch = _batch(config)
+
+    def draw(seed, scale):
+        return model.sample(batch, 4, torch.Generator().manual_seed(seed), noise_scale=scale)
+
+    assert torch.equal(draw(1, 0.0), draw(2, 0.0))  # no noise: one chunk per observation
+    spread = {s: (draw(1, s) - draw(2, s)).abs().mean().item() for s in (0.5, 1.0)}
+    assert 0.0 < spread[0.5] < spread[1.0]
+
+
 def test_normalisation_stats_are_buffers_that_round_trip():
     config = FlowPolicyConfig(**SMALL)
     stats = {"state_mean": [0.5] * 14, "state_std": [2.0] * 14,

@@ -58,7 +58,7 @@ class FlowBackend:
     """``reset()`` / ``act(observation) -> ActionChunk`` over a flow checkpoint."""
 
     def __init__(self, path: Path, vgp_mode: str | None = None, seed: int = 0,
-                 threads: int = 1, euler_steps: int = 0):
+                 threads: int = 1, euler_steps: int = 0, noise_scale: float = 1.0):
         check_listed_weights(path)
         self.model, self.vocabulary, payload = load_policy(path)
         self.path = Path(path)
@@ -72,6 +72,9 @@ class FlowBackend:
         self.base_instruction = payload["base_instruction"]
         self.step = float(payload.get("action_step", 0.1))
         self.euler_steps = euler_steps or self.config.euler_steps
+        if not noise_scale >= 0.0:
+            raise ValueError(f"policy.flow.noise_scale must be >= 0, got {noise_scale}")
+        self.noise_scale = float(noise_scale)
         self.seed = seed
         if threads > 0:
             torch.set_num_threads(threads)
@@ -110,7 +113,8 @@ class FlowBackend:
             return ActionChunk.empty(observation.time)
         with torch.inference_mode():
             chunk = self.model.sample(self.inputs(observation), self.euler_steps,
-                                      generator=self._generator)[0].numpy()
+                                      generator=self._generator,
+                                      noise_scale=self.noise_scale)[0].numpy()
         return ActionChunk.from_array(chunk.astype(float), observation.time, self.step)
 
 
@@ -119,4 +123,4 @@ def make_flow_backend(plant, scenario, config) -> FlowBackend:
     flow = config.flow
     return FlowBackend(checkpoint_path(flow.checkpoint), vgp_mode=scenario.vgp.mode,
                        seed=int(scenario.random_seed), threads=flow.threads,
-                       euler_steps=flow.euler_steps)
+                       euler_steps=flow.euler_steps, noise_scale=flow.noise_scale)

@@ -275,8 +275,14 @@ class FlowPolicy(nn.Module):
 
     @torch.no_grad()
     def sample(self, batch: dict, steps: int | None = None,
-               generator: torch.Generator | None = None) -> torch.Tensor:
-        """(B, H, A) action chunks in the data's units."""
+               generator: torch.Generator | None = None,
+               noise_scale: float = 1.0) -> torch.Tensor:
+        """(B, H, A) action chunks in the data's units.  ``noise_scale`` < 1 starts the
+        integration from a_0 = s eps (a sampling temperature): nearer the conditional
+        mean, so consecutive chunks jitter less (s = 0: deterministic)."""
         z = self.encode(batch["head"], batch["wrist"], batch["tokens"], batch["state"])
-        a = self.flow.sample(z, steps or self.config.euler_steps, generator=generator)
+        c = self.config
+        noise = noise_scale * torch.randn((z.shape[0], c.horizon, c.action_dim),
+                                          device=z.device, generator=generator)
+        a = self.flow.sample(z, steps or c.euler_steps, noise=noise)
         return self.unnormalise_actions(a)
