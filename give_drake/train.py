@@ -2,7 +2,8 @@
 
     python -m give_drake.train --dataset DIR --variant give --steps 3000 --out runs/flow_give
                                [--device cpu|cuda] [--batch-size 32] [--lr 3e-4] [--seed 0]
-                               [--val-every 250] [--threads N] [--set FIELD=JSON ...] [--quiet]
+                               [--val-every 250] [--threads N] [--state-noise S]
+                               [--set FIELD=JSON ...] [--quiet]
 
 Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
 differ, the network does not; see give_drake/policy/flow/configuration_flow.py).
@@ -54,6 +55,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--val-every", type=int, default=250)
     parser.add_argument("--threads", type=int, default=0)
+    parser.add_argument("--state-noise", type=float, default=0.0,
+                        help="training noise on the robot state, in units of its std")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=JSON")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -66,7 +69,8 @@ def main(argv=None) -> int:
     opts = TrainOptions(dataset=args.dataset, out=args.out, variant=args.variant,
                         steps=args.steps, device=args.device, batch_size=args.batch_size,
                         lr=args.lr, seed=args.seed, val_every=args.val_every,
-                        checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet)
+                        checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet,
+                        state_noise=args.state_noise)
     try:
         config = FlowPolicyConfig(variant=args.variant, **parse_overrides(args.set))
         check_options(opts)

@@ -15,7 +15,8 @@ cosine-decayed to 10 % at ``steps``::
 
 so a resumed run continues the same schedule from its step.  Images get a
 random shift of up to ``shift_px`` pixels (edge-padded), the same for the
-whole batch row, in training only.  Validation: the eq. 3 loss on held-out
+whole batch row, in training only; the state gets Gaussian noise of
+``state_noise`` times its std (``Trainer.noisy_state`` says why).  Validation: the eq. 3 loss on held-out
 episodes with a fixed noise seed (comparable between validations).
 """
 
@@ -65,6 +66,7 @@ class TrainOptions:
     checkpoint_every: int = 250
     val_fraction: float = 0.1
     shift_px: int = 4
+    state_noise: float = 0.0      # std of the state's training noise, in units of its std
     seed: int = 0
     threads: int = 0              # 0: torch's default
     quiet: bool = False
@@ -72,7 +74,8 @@ class TrainOptions:
     def recorded(self) -> dict:
         """What must match when a run is resumed."""
         return {"dataset": str(Path(self.dataset).resolve()), "variant": self.variant,
-                "batch_size": self.batch_size, "lr": self.lr, "seed": self.seed}
+                "batch_size": self.batch_size, "lr": self.lr, "seed": self.seed,
+                "state_noise": self.state_noise}
 
 
 def check_options(opts: TrainOptions) -> None:
@@ -88,6 +91,8 @@ def check_options(opts: TrainOptions) -> None:
         raise TrainError("--device cuda: torch sees no CUDA device")
     if not Path(opts.dataset).is_dir():
         raise TrainError(f"--dataset {opts.dataset}: no such folder")
+    if not (opts.state_noise >= 0 and math.isfinite(opts.state_noise)):
+        raise TrainError(f"--state-noise must be a number >= 0, got {opts.state_noise}")
     if opts.val_every < 1 or opts.checkpoint_every < 1:
         raise TrainError("--val-every and --checkpoint-every must be >= 1")
 
@@ -196,6 +201,7 @@ class Trainer:
                                      self.generator).to(self.device)
         batch["wrist"] = random_shift(batch["wrist"].cpu(), self.opts.shift_px,
                                       self.generator).to(self.device)
+        batch["state"] = self.noisy_state(batch["state"])
         for group in self.optimizer.param_groups:
             group["lr"] = learning_rate(self.opts, self.step)
         self.model.train()
@@ -206,6 +212,15 @@ class Trainer:
         self.optimizer.step()
         self.step += 1
         return float(loss.item())
+
+    def noisy_state(self, state: torch.Tensor) -> torch.Tensor:
+        """state + state_noise * std * N(0, I): the demonstrator holds still for seconds,
+        where the action equals the measured pose, so a net that may read the exact state
+        learns to copy it, and closed loop its small errors random-walk the arm."""
+        if self.opts.state_noise <= 0:
+            return state
+        noise = torch.randn(state.shape, generator=self.generator).to(self.device)
+        return state.float() + self.opts.state_noise * self.model.state_std * noise
 
     def _device_generator(self):
         if self.device.type == "cpu":

@@ -14,7 +14,7 @@ from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary
 from give_drake.training.flow_data import (FlowDataError, chunk_windows, episode_texts,
                                            load_samples, split_episodes)
-from give_drake.training.train_flow import TrainError, TrainOptions, random_shift, train
+from give_drake.training.train_flow import TrainError, TrainOptions, Trainer, random_shift, train
 from planning.action_chunk import ActionChunk
 
 TINY = FlowPolicyConfig(head_size=(24, 32), wrist_size=(12, 16), head_widths=(8, 16),
@@ -132,6 +132,7 @@ def test_resume_continues_and_refuses_other_options(run, dataset):
     (["--set", "colour=1"], "--set colour=1"),
     (["--set", "horizon=x"], "not JSON"),
     (["--device", "tpu"], "--device"),
+    (["--state-noise", "-1"], "--state-noise"),
 ])
 def test_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, args, named):
     rc = train_cli.main(["--dataset", str(dataset), "--out", str(tmp_path / "o"), "--quiet", *args])
@@ -194,3 +195,15 @@ def test_the_default_token_budget_holds_every_rules_sip_instruction():
         longest = max(longest, len(words(phase.update("pointing", np.array([u, 300.0])))),
                       len(words(phase.update("open_palm", None))))
     assert 50 < longest <= FlowPolicyConfig().max_words
+
+
+def test_state_noise_is_scaled_by_the_states_spread(dataset, tmp_path):
+    opts = TrainOptions(dataset=dataset, out=tmp_path / "sn", state_noise=0.5, quiet=True)
+    trainer = Trainer(opts, open_reader(dataset), TINY)
+    state = torch.ones(4000, 14)
+    noisy = trainer.noisy_state(state)
+    spread = (noisy - state).std(0)
+    assert torch.allclose(spread, 0.5 * trainer.model.state_std, rtol=0.1)
+    quiet = Trainer(TrainOptions(dataset=dataset, out=tmp_path / "q", quiet=True),
+                    open_reader(dataset), TINY)
+    assert torch.equal(quiet.noisy_state(state), state)
