@@ -43,6 +43,8 @@ from give_drake.training.flow_data import (all_texts, check_dataset, dataset_sta
                                            split_episodes)
 
 CHECKPOINT, FINAL, FINAL_FP16 = "checkpoint.pt", "policy.pt", "policy_fp16.pt"
+# Options that runs from before they were recorded trained with (so those still resume).
+OPTIONS_BEFORE_RECORDED = {"state_noise": 0.0}
 
 
 class TrainError(ValueError):
@@ -154,7 +156,7 @@ class Trainer:
         if self.payload is None:
             config = config or FlowPolicyConfig()
             return dc.replace(config, variant=self.opts.variant)
-        recorded = self.payload.get("training", {}).get("options", {})
+        recorded = {**OPTIONS_BEFORE_RECORDED, **self.payload.get("training", {}).get("options", {})}
         for key, value in self.opts.recorded().items():
             if recorded.get(key) != value:
                 raise TrainError(f"--out {self.out} holds a run with {key} = {recorded.get(key)}, "

@@ -1,6 +1,7 @@
 """Flow-policy training: samples per variant, a tiny run, its checkpoint, resuming, the CLI."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -207,3 +208,16 @@ def test_state_noise_is_scaled_by_the_states_spread(dataset, tmp_path):
     quiet = Trainer(TrainOptions(dataset=dataset, out=tmp_path / "q", quiet=True),
                     open_reader(dataset), TINY)
     assert torch.equal(quiet.noisy_state(state), state)
+
+
+def test_a_run_from_before_state_noise_was_recorded_still_resumes(run, dataset, tmp_path):
+    opts, _ = run
+    old = tmp_path / "old"
+    shutil.copytree(opts.out, old)
+    payload = torch.load(old / "checkpoint.pt", weights_only=True)
+    del payload["training"]["options"]["state_noise"]
+    torch.save(payload, old / "checkpoint.pt")
+    step = payload["training"]["step"]
+    summary = train(TrainOptions(**{**opts.__dict__, "out": old, "steps": step + 10}),
+                    open_reader(dataset), TINY)
+    assert summary["steps"] == step + 10
