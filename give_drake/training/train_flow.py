@@ -16,8 +16,9 @@ cosine-decayed to 10 % at ``steps``::
 so a resumed run continues the same schedule from its step.  Images get a
 random shift of up to ``shift_px`` pixels (edge-padded), the same for the
 whole batch row, in training only; the state gets Gaussian noise of
-``state_noise`` times its std (``Trainer.noisy_state`` says why).  Validation: the eq. 3 loss on held-out
-episodes with a fixed noise seed (comparable between validations).
+``state_noise`` times its std (``Trainer.noisy_state`` says why).  Validation:
+the eq. 3 loss on held-out episodes with a fixed noise seed (comparable
+between validations).
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
 from give_drake.common.paths import DEFAULT_SCENARIO
+from give_drake.common.weights_manifest import WeightsFileError, record_weights
 from give_drake.policy.flow.checkpoint import save_checkpoint
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
-from give_drake.common.weights_manifest import WeightsFileError, record_weights
 from give_drake.policy.flow.flow_backend import FlowBackend
 from give_drake.policy.flow.modeling_flow import FlowPolicy
 from give_drake.policy.flow.processor_flow import WordVocabulary

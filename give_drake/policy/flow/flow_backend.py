@@ -26,6 +26,7 @@ import torch
 from give_drake.common.paths import MODELS_DIR, REPO_ROOT
 from give_drake.common.weights_manifest import check_weights, manifest_path, read_manifest
 from give_drake.policy.flow.checkpoint import load_policy
+from give_drake.policy.flow.config import FlowBackendConfig
 from give_drake.policy.flow.processor_flow import resize_rgb
 from planning.action_chunk import ActionChunk
 
@@ -58,7 +59,8 @@ class FlowBackend:
     """``reset()`` / ``act(observation) -> ActionChunk`` over a flow checkpoint."""
 
     def __init__(self, path: Path, vgp_mode: str | None = None, seed: int = 0,
-                 threads: int = 1, euler_steps: int = 0, noise_scale: float = 1.0):
+                 threads: int = 1, euler_steps: int = 0,
+                 noise_scale: float = FlowBackendConfig.noise_scale):
         check_listed_weights(path)
         self.model, self.vocabulary, payload = load_policy(path)
         self.path = Path(path)

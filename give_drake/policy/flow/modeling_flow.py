@@ -188,10 +188,12 @@ class FlowMatchingHead(nn.Module):
 
     @torch.no_grad()
     def sample(self, z: torch.Tensor, steps: int, noise: torch.Tensor | None = None,
-               generator: torch.Generator | None = None) -> torch.Tensor:
-        """Euler integration from a_0 = noise at tau = 0 to tau = 1 in ``steps`` steps."""
+               generator: torch.Generator | None = None,
+               noise_scale: float = 1.0) -> torch.Tensor:
+        """Euler integration from a_0 = noise (default ``noise_scale`` eps) at tau = 0 to
+        tau = 1 in ``steps`` steps."""
         b = z.shape[0]
-        a = noise if noise is not None else torch.randn(
+        a = noise if noise is not None else noise_scale * torch.randn(
             (b, self.horizon, self.action_dim), device=z.device, generator=generator)
         dt = 1.0 / steps
         film = self.condition(z)
@@ -281,8 +283,6 @@ class FlowPolicy(nn.Module):
         integration from a_0 = s eps (a sampling temperature): nearer the conditional
         mean, so consecutive chunks jitter less (s = 0: deterministic)."""
         z = self.encode(batch["head"], batch["wrist"], batch["tokens"], batch["state"])
-        c = self.config
-        noise = noise_scale * torch.randn((z.shape[0], c.horizon, c.action_dim),
-                                          device=z.device, generator=generator)
-        a = self.flow.sample(z, steps or c.euler_steps, noise=noise)
+        a = self.flow.sample(z, steps or self.config.euler_steps, generator=generator,
+                             noise_scale=noise_scale)
         return self.unnormalise_actions(a)
