@@ -1,6 +1,7 @@
 """PolicySystem: observations in, an action chunk out, on a fixed schedule.
 
-Every ``replan_period`` seconds the system gathers a ``PolicyObservation`` from
+Every ``replan_period`` seconds (``policy.replan_period``, or the backend's own
+``replan_period`` where it has one) the system gathers a ``PolicyObservation`` from
 its inputs and asks the configured backend for an ``ActionChunk`` (H waypoints
 of right-TCP pose + gripper width, due at ``start_time + k * step``).  The chunk
 is held in abstract state and goes to the ChunkSmootherSystem.
@@ -93,7 +94,10 @@ class PolicySystem(LeafSystem):
         self.DeclareVectorOutputPort("policy_compute_time", 1, self._calc_compute_time,
                                      prerequisites_of_calc={self.all_state_ticket()})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(config.replan_period, 0.0, self._replan)
+        # A backend may set its own period (the flow backend executes whole chunks).
+        self.replan_period = float(getattr(self._backend, "replan_period", 0.0)
+                                   or config.replan_period)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.replan_period, 0.0, self._replan)
         observe_period = getattr(self._backend, "observe_period", None)
         if observe_period:
             self.DeclarePeriodicPublishEvent(observe_period, 0.0, self._observe_frame)

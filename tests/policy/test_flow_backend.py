@@ -174,3 +174,20 @@ def test_the_diagram_gives_the_flow_backend_no_privileged_input(tmp_path):
 def test_a_negative_noise_scale_is_refused(tmp_path):
     with pytest.raises(ValueError, match="policy.flow.noise_scale must be >= 0, got -0.5"):
         FlowBackend(_checkpoint(tmp_path), noise_scale=-0.5)
+
+
+def test_it_replans_once_per_chunk_unless_told_otherwise(scenario_and_plant, tmp_path):
+    scenario, plant = scenario_and_plant
+    path = _checkpoint(tmp_path)                       # horizon 6, a waypoint every 0.1 s
+    assert FlowBackend(path).replan_period == pytest.approx(0.5)
+    assert FlowBackend(path, replan_period=0.3).replan_period == pytest.approx(0.3)
+    config = _flow(path, replan_period=0.2)            # the other backends' period
+    assert PolicySystem(plant, scenario, config).replan_period == pytest.approx(0.5)
+    config.flow.replan_period = 0.3
+    system = PolicySystem(plant, scenario, config)
+    assert system.replan_period == pytest.approx(0.3)
+    context = _run(system, until=0.95)
+    assert system.GetOutputPort("action_chunk").Eval(context).start_time == pytest.approx(0.9)
+    for bad in (0.8, -0.1):
+        with pytest.raises(ValueError, match=r"policy.flow.replan_period must be in \(0, 0.50\] s"):
+            FlowBackend(path, replan_period=bad)

@@ -10,6 +10,14 @@ noise and emits it as an ``ActionChunk`` starting at the observation time,
 one waypoint per dataset frame (``action_step``, 0.1 s at 10 fps).  Before
 both cameras have rendered their first frame it emits the hold (empty) chunk.
 
+It replans once per chunk (``replan_period``, default the chunk's span
+(H - 1) x step).  The demonstrator holds for a while after the pointing is
+visible (its decision delay), and one frame does not show how much of that wait
+is left: every chunk sampled inside it holds first and moves later.  Re-asked
+every 0.5 s, the policy executed only the holding part, again and again, and
+the robot never started (the ``give`` net: timeout at 0.5 and 1.0 s, handover at
+1.5 s; BENCHMARKS.md "Flow policy").
+
 The head image must be drawn as the checkpoint was trained: the scenario's
 ``vgp.mode`` must be the variant's overlay (checked at construction).
 Inference runs in one torch thread (the process-wide setting) unless
@@ -60,7 +68,8 @@ class FlowBackend:
 
     def __init__(self, path: Path, vgp_mode: str | None = None, seed: int = 0,
                  threads: int = 1, euler_steps: int = 0,
-                 noise_scale: float = FlowBackendConfig.noise_scale):
+                 noise_scale: float = FlowBackendConfig.noise_scale,
+                 replan_period: float = FlowBackendConfig.replan_period):
         check_listed_weights(path)
         self.model, self.vocabulary, payload = load_policy(path)
         self.path = Path(path)
@@ -77,10 +86,22 @@ class FlowBackend:
         if not noise_scale >= 0.0:
             raise ValueError(f"policy.flow.noise_scale must be >= 0, got {noise_scale}")
         self.noise_scale = float(noise_scale)
+        self.replan_period = self.checked_replan_period(replan_period)
         self.seed = seed
         if threads > 0:
             torch.set_num_threads(threads)
         self._generator = torch.Generator().manual_seed(seed)
+
+    def checked_replan_period(self, period: float) -> float:
+        """0 -> the chunk's span; a period beyond it would leave the robot without a plan."""
+        span = (self.config.horizon - 1) * self.step
+        if period == 0.0:
+            return span
+        if not 0.0 < period <= span + 1e-9:
+            raise ValueError(f"policy.flow.replan_period must be in (0, {span:.2f}] s (the "
+                             f"chunk's span, {self.config.horizon} waypoints every {self.step} s) "
+                             f"or 0 for the whole chunk, got {period}")
+        return float(period)
 
     def reset(self) -> None:
         self._generator = torch.Generator().manual_seed(self.seed)
@@ -125,4 +146,5 @@ def make_flow_backend(plant, scenario, config) -> FlowBackend:
     flow = config.flow
     return FlowBackend(checkpoint_path(flow.checkpoint), vgp_mode=scenario.vgp.mode,
                        seed=int(scenario.random_seed), threads=flow.threads,
-                       euler_steps=flow.euler_steps, noise_scale=flow.noise_scale)
+                       euler_steps=flow.euler_steps, noise_scale=flow.noise_scale,
+                       replan_period=flow.replan_period)
