@@ -2,7 +2,7 @@
 
     python -m give_drake.train --dataset DIR --variant give --steps 3000 --out runs/flow_give
                                [--device cpu|cuda] [--batch-size 32] [--lr 3e-4] [--seed 0]
-                               [--val-every 250] [--threads N] [--state-noise S]
+                               [--val-every 250] [--threads N] [--state-noise S] [--cue-lead S]
                                [--set FIELD=JSON ...] [--quiet]
 
 Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
@@ -57,6 +57,10 @@ def main(argv=None) -> int:
     parser.add_argument("--threads", type=int, default=0)
     parser.add_argument("--state-noise", type=float, default=0.0,
                         help="training noise on the robot state, in units of its std")
+    parser.add_argument("--cue-lead", type=float, default=0.0,
+                        help="seconds before each start, while its cue gesture is visible, "
+                             "whose frames learn the start's chunk (0: the demonstrations as "
+                             "recorded)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=JSON")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -70,7 +74,7 @@ def main(argv=None) -> int:
                         steps=args.steps, device=args.device, batch_size=args.batch_size,
                         lr=args.lr, seed=args.seed, val_every=args.val_every,
                         checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet,
-                        state_noise=args.state_noise)
+                        state_noise=args.state_noise, cue_lead=args.cue_lead)
     try:
         config = FlowPolicyConfig(variant=args.variant, **parse_overrides(args.set))
         check_options(opts)

@@ -35,8 +35,8 @@ def features(fps: float = 10.0, hand: bool = True) -> dict:
                                if not k.startswith(("hand.", "ray."))}
 
 
-def _frame(k: int, n: int, e: int):
-    s = k / max(n - 1, 1)
+def _frame(k: int, n: int, e: int, hold: int = 0):
+    s = max(k - hold, 0) / max(n - 1 - hold, 1)
     y = -0.3 + 0.3 * s + 0.05 * e
     head = np.full((*HEAD_HW, 3), 40, np.uint8)
     col = int(8 + 40 * s)
@@ -52,14 +52,16 @@ def _frame(k: int, n: int, e: int):
     return {HEAD: head, WRIST: wrist}, values
 
 
-def write_dataset(root: Path, episodes: int = 2, frames: int = 20, hand: bool = True) -> Path:
-    """Without ``hand`` the hand record and rays are left out (an older collection)."""
+def write_dataset(root: Path, episodes: int = 2, frames: int = 20, hand: bool = True,
+                  hold: int = 0) -> Path:
+    """Without ``hand`` the hand record and rays are left out (an older collection); the
+    demonstrator holds still, pointed at, for frames 0 .. ``hold``, then moves."""
     root = Path(root)
     writer = LeRobotDatasetWriter(root, features(hand=hand), 10.0, "r1_lite")
     for e in range(episodes):
         recorder = EpisodeRecorder(root.parent / f".staging{e}", features(hand=hand), 10.0)
         for k in range(frames):
-            images, values = _frame(k, frames, e)
+            images, values = _frame(k, frames, e, hold)
             recorder.add_frame(images, values, BASE if k < frames // 2 else SIP)
         recorder.finish({"task": BASE, "instructions": {
             "base": [[0, BASE]], "sip": [[0, BASE], [frames // 2, SIP]]}})

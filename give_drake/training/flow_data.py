@@ -18,6 +18,18 @@ that was recorded fall back to the frame's task text).
 A sample is frame k of an episode: its images, state and tokens, and the
 action chunk ``action[k : k + H]`` (the last action repeated past the end:
 the demonstrator holds when the episode is over).
+
+Cue-aligned starts (``cue_lead_frames`` = L > 0, ``cue_aligned_chunks``): the
+demonstrator waits a fixed time after a gesture appears before it moves (its
+decision and reaction delays), and one frame does not show how much of that
+wait is left.  So the chunk of a held frame k shortly before a start m says
+"hold m - k more steps, then move", and a policy asked again inside the wait
+says it again and never moves.  With L > 0, a held frame k with
+m - L <= k < m whose recorded gesture is the cue the start waited on
+(pointing or open palm, the same gesture at every frame k .. m) gets the
+start's chunk, ``chunk(m)``: it begins at the same pose, so the policy starts
+as soon as it sees the cue.  Every variant gets the same labels (they come
+from the recorded perception, not from the variant's inputs).
 """
 
 from __future__ import annotations
@@ -35,6 +47,8 @@ from give_drake.policy.flow.processor_flow import WordVocabulary, resize_rgb
 from give_drake.prompt.vgp import RayResult, VgpConfig, draw_prompt
 
 RAY_FEATURES = {"ray": RAY_FIXED_K, "depth_adaptive": RAY_ADAPTIVE}
+CUE_GESTURES = ("pointing", "open_palm")   # what the demonstrator's starts wait on
+HOLD_TOLERANCE = 1e-6                        # |a_{k+1} - a_k| per entry of a held action
 
 
 class FlowDataError(ValueError):
@@ -97,6 +111,28 @@ def chunk_windows(actions: np.ndarray, horizon: int) -> np.ndarray:
     return np.ascontiguousarray(windows.transpose(0, 2, 1)).astype(np.float32)
 
 
+def cue_aligned_chunks(chunks: np.ndarray, actions: np.ndarray, gestures: np.ndarray,
+                       lead_frames: int) -> np.ndarray:
+    """Chunks with each start's lead relabelled (module docstring, "Cue-aligned starts").
+
+    ``actions`` (N, A), ``chunks`` = ``chunk_windows(actions, H)``, ``gestures`` (N,)
+    indices into ``GESTURES``.  A start m is a held frame (a_m = a_{m-1}) after which
+    the action changes (a_{m+1} != a_m)."""
+    out = chunks.copy()
+    if lead_frames <= 0 or len(actions) < 3:
+        return out
+    held = np.all(np.abs(np.diff(actions, axis=0)) <= HOLD_TOLERANCE, axis=1)  # a_{k+1} = a_k
+    cues = [GESTURES.index(g) for g in CUE_GESTURES]
+    for m in range(1, len(actions) - 1):
+        if not (held[m - 1] and not held[m]) or int(gestures[m]) not in cues:
+            continue
+        k = m - 1
+        while k >= max(0, m - lead_frames) and held[k] and gestures[k] == gestures[m]:
+            out[k] = chunks[m]
+            k -= 1
+    return out
+
+
 def expand_segments(segments: list[list], length: int) -> list[str]:
     """[[first frame, text], ...] runs -> one text per frame."""
     texts = [""] * length
@@ -121,30 +157,34 @@ def all_texts(reader, episodes: list[int], mode: str) -> list[str]:
     return sorted({t for e in episodes for t in episode_texts(reader, e, mode)})
 
 
-def check_dataset(reader, overlay: str) -> None:
+def check_dataset(reader, overlay: str, cue_aligned: bool = False) -> None:
     if not reader.episodes:
         raise FlowDataError(f"{reader.root}: the dataset has no episodes")
     needed = [HEAD, WRIST, STATE, ACTION]
+    if cue_aligned:
+        needed.append(HAND_GESTURE)
     if overlay != "none":
         needed += [HAND_KEYPOINTS, HAND_CONFIDENCE, HAND_PRESENT, HAND_GESTURE]
     if overlay in RAY_FEATURES:
         needed.append(RAY_FEATURES[overlay])
     missing = [k for k in needed if k not in reader.features]
     if missing:
+        purpose = f"overlay '{overlay}'" + (" and cue-aligned starts" if cue_aligned else "")
         raise FlowDataError(f"{reader.root}: dataset lacks feature(s) {', '.join(missing)} "
-                                 f"needed for overlay '{overlay}' (collect it with this version "
-                                 "of python -m give_drake.collect)")
+                            f"needed for {purpose} (collect it with this version of "
+                            "python -m give_drake.collect)")
 
 
 def load_samples(reader, episodes: list[int], config: FlowPolicyConfig,
                  vocabulary: WordVocabulary, vgp: VgpConfig | None = None,
-                 progress=None) -> FlowSamples:
-    """Decode, redraw and resize every frame of ``episodes`` for the config's variant."""
+                 progress=None, cue_lead_frames: int = 0) -> FlowSamples:
+    """Decode, redraw and resize every frame of ``episodes`` for the config's variant
+    (chunks cue-aligned over ``cue_lead_frames``, module docstring)."""
     variant = config.variant_inputs
-    check_dataset(reader, variant.overlay)
+    check_dataset(reader, variant.overlay, cue_lead_frames > 0)
     parts = []
     for e in episodes:
-        parts.append(_episode_samples(reader, e, config, vocabulary, vgp))
+        parts.append(_episode_samples(reader, e, config, vocabulary, vgp, cue_lead_frames))
         if progress is not None:
             progress(e)
     fields = ("head", "wrist", "state", "tokens", "chunks")
@@ -153,7 +193,7 @@ def load_samples(reader, episodes: list[int], config: FlowPolicyConfig,
 
 
 def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordVocabulary,
-                     vgp: VgpConfig | None) -> dict:
+                     vgp: VgpConfig | None, cue_lead_frames: int = 0) -> dict:
     overlay = config.variant_inputs.overlay
     arrays = reader.episode_arrays(e)
     raw_head = reader.decode_video(e, HEAD)
@@ -170,7 +210,14 @@ def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordV
     return {"head": np.stack(heads), "wrist": wrist,
             "state": arrays[STATE].astype(np.float32),
             "tokens": np.stack([vocabulary.encode(t, config.max_words) for t in texts]),
-            "chunks": chunk_windows(arrays[ACTION], config.horizon)}
+            "chunks": _chunks(arrays, config.horizon, cue_lead_frames)}
+
+
+def _chunks(arrays: dict, horizon: int, cue_lead_frames: int) -> np.ndarray:
+    chunks = chunk_windows(arrays[ACTION], horizon)
+    if cue_lead_frames <= 0:
+        return chunks
+    return cue_aligned_chunks(chunks, arrays[ACTION], arrays[HAND_GESTURE], cue_lead_frames)
 
 
 def split_episodes(num_episodes: int, val_fraction: float) -> tuple[list[int], list[int]]:

@@ -16,7 +16,10 @@ cosine-decayed to 10 % at ``steps``::
 so a resumed run continues the same schedule from its step.  Images get a
 random shift of up to ``shift_px`` pixels (edge-padded), the same for the
 whole batch row, in training only; the state gets Gaussian noise of
-``state_noise`` times its std (``Trainer.noisy_state`` says why).  Validation:
+``state_noise`` times its std (``Trainer.noisy_state`` says why).  With
+``cue_lead`` > 0 s the chunks of the frames that wait for a start while its cue
+(pointing, open palm) is visible are the start's own (``flow_data``,
+"Cue-aligned starts"), training and held-out alike.  Validation:
 the eq. 3 loss on held-out episodes with a fixed noise seed (comparable
 between validations).
 """
@@ -45,7 +48,7 @@ from give_drake.training.flow_data import (all_texts, check_dataset, dataset_sta
 
 CHECKPOINT, FINAL, FINAL_FP16 = "checkpoint.pt", "policy.pt", "policy_fp16.pt"
 # Options that runs from before they were recorded trained with (so those still resume).
-OPTIONS_BEFORE_RECORDED = {"state_noise": 0.0}
+OPTIONS_BEFORE_RECORDED = {"state_noise": 0.0, "cue_lead": 0.0}
 
 
 class TrainError(ValueError):
@@ -70,6 +73,7 @@ class TrainOptions:
     val_fraction: float = 0.1
     shift_px: int = 4
     state_noise: float = 0.0      # std of the state's training noise, in units of its std
+    cue_lead: float = 0.0         # s of a start's wait relabelled with it (flow_data: cue-aligned)
     seed: int = 0
     threads: int = 0              # 0: torch's default
     quiet: bool = False
@@ -78,7 +82,7 @@ class TrainOptions:
         """What must match when a run is resumed."""
         return {"dataset": str(Path(self.dataset).resolve()), "variant": self.variant,
                 "batch_size": self.batch_size, "lr": self.lr, "seed": self.seed,
-                "state_noise": self.state_noise}
+                "state_noise": self.state_noise, "cue_lead": self.cue_lead}
 
 
 def check_options(opts: TrainOptions) -> None:
@@ -96,6 +100,8 @@ def check_options(opts: TrainOptions) -> None:
         raise TrainError(f"--dataset {opts.dataset}: no such folder")
     if not (opts.state_noise >= 0 and math.isfinite(opts.state_noise)):
         raise TrainError(f"--state-noise must be a number >= 0, got {opts.state_noise}")
+    if not (opts.cue_lead >= 0 and math.isfinite(opts.cue_lead)):
+        raise TrainError(f"--cue-lead must be a number of seconds >= 0, got {opts.cue_lead}")
     if opts.val_every < 1 or opts.checkpoint_every < 1:
         raise TrainError("--val-every and --checkpoint-every must be >= 1")
 
@@ -136,7 +142,7 @@ class Trainer:
         self.payload = read_checkpoint(resume) if resume.exists() else None
         self.config = self._config(config)
         self.reader = reader
-        check_dataset(reader, self.config.variant_inputs.overlay)
+        check_dataset(reader, self.config.variant_inputs.overlay, opts.cue_lead > 0)
         self.train_episodes, self.val_episodes = split_episodes(self.reader.num_episodes,
                                                                 opts.val_fraction)
         self.base_instruction = self.reader.episodes[0].get("task", "")
@@ -177,7 +183,8 @@ class Trainer:
         bar = tqdm(total=len(episodes), desc="decoding episodes", disable=self.opts.quiet,
                    leave=False)
         samples = load_samples(self.reader, episodes, self.config, self.vocabulary,
-                               progress=lambda e: bar.update(1))
+                               progress=lambda e: bar.update(1),
+                               cue_lead_frames=int(round(self.opts.cue_lead * self.reader.fps)))
         bar.close()
         return samples
 

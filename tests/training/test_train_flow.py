@@ -13,8 +13,9 @@ from give_drake.common.weights_manifest import file_digest
 from give_drake.policy.flow.checkpoint import load_policy
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary
-from give_drake.training.flow_data import (FlowDataError, chunk_windows, episode_texts,
-                                           load_samples, split_episodes)
+from give_drake.common.hand_types import GESTURES
+from give_drake.training.flow_data import (FlowDataError, chunk_windows, cue_aligned_chunks,
+                                           episode_texts, load_samples, split_episodes)
 from give_drake.training.train_flow import TrainError, TrainOptions, Trainer, random_shift, train
 from planning.action_chunk import ActionChunk
 
@@ -44,6 +45,44 @@ def test_chunks_hold_the_last_action():
     assert windows.shape == (5, 3, 2)
     np.testing.assert_array_equal(windows[0, :, 0], [0, 1, 2])
     np.testing.assert_array_equal(windows[4, :, 0], [4, 4, 4])
+
+
+def test_cue_aligned_chunks_start_where_the_cue_is_visible():
+    actions = np.maximum(np.arange(16.0) - 9.0, 0.0)[:, None] * np.ones((1, 2))  # holds to 9
+    pointing, other = GESTURES.index("pointing"), GESTURES.index("other")
+    gestures = np.array([other] * 7 + [pointing] * 9)
+    chunks = chunk_windows(actions, 4)
+    aligned = cue_aligned_chunks(chunks, actions, gestures, lead_frames=3)
+    for k in (7, 8):                          # held, the cue visible from 7 to the start
+        np.testing.assert_array_equal(aligned[k], chunks[9])
+    for k in [*range(7), *range(9, 16)]:      # before the cue, the start, the motion
+        np.testing.assert_array_equal(aligned[k], chunks[k])
+    assert not np.array_equal(chunks[8], chunks[9])
+    np.testing.assert_array_equal(cue_aligned_chunks(chunks, actions, gestures, 0), chunks)
+    everything_other = np.full(16, other)     # a start no gesture cued keeps its wait
+    np.testing.assert_array_equal(cue_aligned_chunks(chunks, actions, everything_other, 3),
+                                  chunks)
+    lead_one = cue_aligned_chunks(chunks, actions, gestures, 1)
+    np.testing.assert_array_equal(lead_one[8], chunks[9])
+    np.testing.assert_array_equal(lead_one[7], chunks[7])
+
+
+def test_training_with_a_cue_lead_learns_the_start_early(tmp_path):
+    held = write_dataset(tmp_path / "held", hold=5)        # a_0 = ... = a_5, then moving
+    reader = open_reader(held)
+    opts = TrainOptions(dataset=held, out=tmp_path / "cue", cue_lead=0.3, val_fraction=0.0,
+                        quiet=True)
+    chunks = Trainer(opts, reader, TINY).train_data.chunks[:20]
+    plain = Trainer(TrainOptions(dataset=held, out=tmp_path / "plain", val_fraction=0.0,
+                                 quiet=True), reader, TINY).train_data.chunks[:20]
+    for k in (2, 3, 4):                                    # 3 frames (0.3 s at 10 fps) ahead
+        np.testing.assert_array_equal(chunks[k], plain[5])
+    np.testing.assert_array_equal(chunks[1], plain[1])
+    assert not np.array_equal(plain[4], plain[5])
+    baseline = TrainOptions(dataset=write_dataset(tmp_path / "old", hand=False), cue_lead=0.3,
+                            out=tmp_path / "b", variant="baseline", quiet=True)
+    with pytest.raises(FlowDataError, match="hand.gesture needed for overlay 'none' and cue"):
+        Trainer(baseline, open_reader(baseline.dataset), TINY)
 
 
 def test_split_holds_out_episodes():
@@ -134,6 +173,7 @@ def test_resume_continues_and_refuses_other_options(run, dataset):
     (["--set", "horizon=x"], "not JSON"),
     (["--device", "tpu"], "--device"),
     (["--state-noise", "-1"], "--state-noise"),
+    (["--cue-lead", "-1"], "--cue-lead"),
 ])
 def test_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, args, named):
     rc = train_cli.main(["--dataset", str(dataset), "--out", str(tmp_path / "o"), "--quiet", *args])
@@ -216,6 +256,7 @@ def test_a_run_from_before_state_noise_was_recorded_still_resumes(run, dataset, 
     shutil.copytree(opts.out, old)
     payload = torch.load(old / "checkpoint.pt", weights_only=True)
     del payload["training"]["options"]["state_noise"]
+    del payload["training"]["options"]["cue_lead"]
     torch.save(payload, old / "checkpoint.pt")
     step = payload["training"]["step"]
     summary = train(TrainOptions(**{**opts.__dict__, "out": old, "steps": step + 10}),
