@@ -148,7 +148,8 @@ class SafetyFilterConfig:
     max_human_speed: float = 2.0           # m/s, cap on the estimated human point speed
     human_velocity_time_constant: float = 0.01   # s, low-pass on the differenced human velocity (0: none)
     stop_when_human_unknown: bool = False
-    least_shortfall: bool = True           # a last-resort QP (the human rows share one slack) before a safe stop
+    least_shortfall: bool = True           # a last-resort QP (the human rows softened) before a safe stop
+    per_row_shortfall: bool = True         # there a slack per human row (L1); false: one shared by all
     joint_position: JointPositionLimitConfig = field(default_factory=JointPositionLimitConfig)
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
     joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)

@@ -27,19 +27,26 @@ speed-separation slack freed (diagnostics.fallback says so).
 
 Least shortfall (``least_shortfall``): if the fallback QP fails too (several barriers, each
 reachable alone, cannot be met together within the joint box), it is solved
-once more with every human-clearance row softened by the one slack sigma >= 0,
+once more with every human-clearance row r softened by its OWN slack s_r >= 0,
 
-    g_r^T v + sigma >= lo_r   (every human row r),   joint box and other rows hard,
-    minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + w_s sigma^2 + SHORTFALL_WEIGHT sigma
+    g_r^T v + s_r >= lo_r   (every human row r),   joint box and other rows hard,
+    minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + sum_r (w_s s_r^2 + SHORTFALL_WEIGHT s_r)
 
-which is feasible whenever the box and the hard rows are (sigma large
-enough) and, the linear weight being large (an exact penalty), meets every
-human row whenever that is possible and otherwise makes the largest
-shortfall as small as the box allows: the arm backs away from the person as
-well as it can instead of braking blindly (diagnostics.fallback = "least shortfall").  The
-reference is the previous velocity: no progress towards the policy's goal
-(rest as the reference was tried: in the closed-loop bench it let the arm
-close more contacts, 103 against 59 steps in one case).
+(x = [v, sigma, s_1 .. s_R], its own QP object), which is feasible whenever the
+box and the hard rows are (each s_r large enough) and, the linear weight
+being large (an exact penalty), meets every human row whenever that is
+possible and otherwise falls short of as few rows, by as little in sum
+(L1), as the box allows, a row of a contact that is there now (inside d_min
+without anticipating the hand's motion) weighing PRESENT_CONTACT_PRIORITY
+times a row of one that may come: the arm backs away from the person as well as it
+can instead of braking blindly (diagnostics.fallback = "least shortfall";
+diagnostics.slack = the largest s_r).  One slack shared by every row was
+used before: there a deep row (the anticipated hand, 7-34 cm inside its
+clearance) set sigma, and every shallow row, the real contact among them,
+could then close by as much (``per_row_shortfall`` false keeps it, for
+comparison).  The reference is the previous velocity: no progress towards
+the policy's goal (rest as the reference was tried: in the closed-loop bench
+it let the arm close more contacts, 103 against 59 steps in one case).
 
 Its last pass: where the hard rows themselves cannot be met within the box (a
 push has folded the arm into itself or pinned it against the body), the same
@@ -125,7 +132,11 @@ from planning.safety.config import SafetyFilterConfig
 
 PRUNE_MARGIN = 1.0e-6      # m/s (rad/s): a pruned row holds with at least this much to spare on the box
 RETRY_RELAX_FRACTION = 0.2  # of its reachable change a relaxed row asks for when the first QP fails
-SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of the shared barrier slack in the last-resort QP
+SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of a barrier slack in the last-resort QP
+# Its multiple on the per-row slack of a human row whose pair is inside d_min now, not
+# only once the hand's motion is anticipated (HumanClearance.present): an L1 sum alone
+# lets the many rows of a far, fast hand outvote the two rows of a hand already touching.
+PRESENT_CONTACT_PRIORITY = 10.0
 SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
 LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance")
@@ -217,6 +228,7 @@ class SafetyFilter:
         self.constraints = self.box_constraints + self.row_constraints
         self._speed_separation = next((c for c in self.constraints if isinstance(c, SpeedSeparation)), None)
         self._above_palm = next((c for c in self.constraints if isinstance(c, AbovePalm)), None)
+        self._human = next((c for c in self.constraints if isinstance(c, HumanClearance)), None)
         self.interlock = GripperInterlock(cfg.gripper_interlock)
         self.num_box_rows = NV if self.box_constraints else 0
         self.row_slices = []
@@ -235,6 +247,7 @@ class SafetyFilter:
         self.last_pass_qp = SafetyQp(self.p_diagonal, self.num_rows,
                                      replace(cfg.osqp, max_iter=cfg.osqp.max_iter * LAST_PASS_ITERATIONS),
                                      self._sparsity_pattern(LAST_PASS_SOFTENED))
+        self._shortfall_qp = self._per_row_shortfall_qp() if cfg.per_row_shortfall else None
         self._A = np.zeros((self.num_rows, NX), order="F")       # column-major, as OSQP stores it
         self._lo, self._hi = np.empty(self.num_rows), np.empty(self.num_rows)
         self._A[:self.num_box_rows, :NV] = np.eye(NV)[:self.num_box_rows]
@@ -523,21 +536,69 @@ class SafetyFilter:
     def _any_relaxed(self) -> bool:
         return any(c.relaxed.any() for c in self.row_constraints)
 
+    def _softened_rows(self, softened) -> np.ndarray:
+        return np.concatenate([np.arange(rows.start, rows.stop, dtype=int)
+                               for c, rows in zip(self.row_constraints, self.row_slices)
+                               if c.name in softened] or [np.zeros(0, dtype=int)])
+
+    def _per_row_shortfall_qp(self):
+        """The least-shortfall QP with one slack per human row: x = [v, sigma, s_1 .. s_R],
+        R more rows s_r >= 0; A's first block has the first passes' pattern, less sigma
+        on the human rows."""
+        rows = self._softened_rows(SOFTENED_CONSTRAINTS)
+        if not len(rows):
+            return None
+        m, r = self.num_rows, len(rows)
+        pattern = np.zeros((m + r, NX + r), dtype=bool)
+        pattern[:m, :NX] = self._sparsity_pattern(softened=())
+        pattern[rows, NX + np.arange(r)] = True
+        pattern[m + np.arange(r), NX + np.arange(r)] = True
+        p = np.concatenate([self.p_diagonal, np.full(r, self.p_diagonal[SLACK])])
+        self._shortfall_rows = rows
+        self._A_shortfall = np.zeros((m + r, NX + r), order="F")
+        self._A_shortfall[m + np.arange(r), NX + np.arange(r)] = 1.0
+        return SafetyQp(p, m + r, self.config.osqp, pattern)
+
     def _least_shortfall(self, state: StepState, context: StepContext, last_pass: bool = False):
-        """The last-resort QP (module docstring): the human rows share sigma, and
-        in the ``last_pass`` (its own QP object) the body's rows too."""
+        """The last-resort QP (module docstring): a slack per human row (or one shared
+        by them, ``per_row_shortfall`` false), and in the ``last_pass`` (its own QP
+        object) the body's rows too, sharing sigma."""
         softened, qp = (LAST_PASS_SOFTENED, self.last_pass_qp) if last_pass else (SOFTENED_CONSTRAINTS, self.qp)
         context.recover = False
         context.last_resort = True
         context.cache.clear()
         A, lo, hi = self.assemble(state, context, slack=True)
+        if not last_pass and self._shortfall_qp is not None:
+            return self._per_row_shortfall(A, lo, hi, state)
         for c, rows in zip(self.row_constraints, self.row_slices):
             if c.name in softened:
                 used = np.isfinite(lo[rows])
                 A[rows][used, SLACK] = 1.0
-        c = np.empty(NX)
-        c[:NV], c[SLACK] = -2.0 * (self.weights + self.config.regularization) * state.v_prev, SHORTFALL_WEIGHT
-        return qp.solve(c, A, lo, hi)
+        return qp.solve(self._shortfall_cost(state, NX), A, lo, hi)
+
+    def _shortfall_cost(self, state: StepState, n: int) -> np.ndarray:
+        """c of the last-resort QPs: towards v_prev, SHORTFALL_WEIGHT on every slack."""
+        c = np.full(n, SHORTFALL_WEIGHT)
+        c[:NV] = -2.0 * (self.weights + self.config.regularization) * state.v_prev
+        return c
+
+    def _per_row_shortfall(self, A, lo, hi, state: StepState):
+        """Solve with a slack per human row; the result reads like the shared one's:
+        x = [v, the largest slack], y of the first passes' rows."""
+        rows, m = self._shortfall_rows, self.num_rows
+        r = len(rows)
+        A_ext = self._A_shortfall
+        A_ext[:m, :NX] = A
+        A_ext[:m, NX:] = 0.0
+        used = np.isfinite(lo[rows])                     # lower-bounded (barrier) rows only
+        A_ext[rows[used], NX + np.flatnonzero(used)] = 1.0
+        lo_ext, hi_ext = np.r_[lo, np.zeros(r)], np.r_[hi, np.full(r, np.inf)]
+        c = self._shortfall_cost(state, NX + r)
+        c[NX:][self._human.present] *= PRESENT_CONTACT_PRIORITY
+        result = self._shortfall_qp.solve(c, A_ext, lo_ext, hi_ext)
+        x = result.x[:NX].copy()
+        x[SLACK] = max(x[SLACK], float(np.max(result.x[NX:], initial=0.0)))
+        return replace(result, x=x, y=result.y[:m])
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):
         """(A, lo, hi) of the QP: one identity block with the intersected joint

@@ -27,7 +27,8 @@ and is absorbed by the barrier margin).  The rate row keeps the drift term
 n^T u_j, so the arm is also asked to back away from an approaching point.
 
 Rows: ``points_per_sphere`` rows per sphere, for its nearest human points,
-used only within ``activation_distance`` (set it so the largest sphere speed
+used only within ``activation_distance``; ``present`` marks the rows whose pair
+is inside d_min without the anticipation (a contact now, not a possible one) (set it so the largest sphere speed
 meets the braking cap there, so rows never switch on already binding).
 
 Release funnel: while the held fruit (the TCP) is inside the release funnel
@@ -108,6 +109,10 @@ class HumanClearance(Constraint):
 
     def fill(self, state: StepState, context: StepContext, A, lo, hi):
         self.relaxed = np.zeros(self.num_rows, dtype=bool)
+        # Rows whose pair is inside d_min WITHOUT anticipation: a contact that is
+        # there now, not one the moving hand might make (the least-shortfall QP
+        # gives their shortfall priority).
+        self.present = np.zeros(self.num_rows, dtype=bool)
         if context.human_present:
             self._clearance_rows(state, context, A, lo)
         if context.funnel is not None and context.exempt.any():
@@ -131,6 +136,8 @@ class HumanClearance(Constraint):
         if not use.any():
             return
         sphere_idx, point_idx, rows = sphere_idx[use], point_idx[use], row_idx[use]
+        inflation = anticipated_radii(state, context) - context.human.radii
+        self.present[rows] = d[use] + inflation[point_idx] < cfg.d_min
         n = hd.normals[sphere_idx, point_idx]                             # (rows, 3)
         grad = np.einsum("ri,rij->rj", n, state.spheres.jacobians[sphere_idx])
         drift = np.einsum("ri,ri->r", n, context.human_velocities[point_idx])

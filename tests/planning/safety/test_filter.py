@@ -144,6 +144,49 @@ def test_hands_closing_in_from_both_sides_get_the_least_shortfall_answer(arm):
     assert np.all(np.abs(out.v) <= arm.limits.a_max * DT + 1e-9)
 
 
+def squeeze_closings(arm, per_row: bool, trials: int = 120) -> int:
+    """Seeded squeezes: a fast hand 10-25 cm off the TCP (deep once its motion is
+    anticipated) and a still hand already inside its clearance on the other side, the arm
+    slow enough to stop in one step.  Counts the least-shortfall steps in which the
+    still hand's contact closes faster than 1 cm/s."""
+    from planning.safety.spheres import ARM_SPHERES, RobotSpheres
+
+    spheres = RobotSpheres(arm, ARM_SPHERES)
+
+    def gap(q, point):
+        s = spheres.evaluate(q)
+        return float(np.min(np.linalg.norm(s.centres - point, axis=1) - s.radii - 0.01))
+
+    filt, rng, closings = SafetyFilter(arm, SafetyFilterConfig(per_row_shortfall=per_row)), \
+        np.random.default_rng(1), 0
+    for _ in range(trials):
+        q = np.clip(arm.q_home + rng.uniform(-0.3, 0.3, 6), arm.limits.q_min, arm.limits.q_max)
+        v = rng.uniform(-0.04, 0.04, 6)
+        tcp = arm.tcp_pose(q).translation
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        e = rng.normal(size=3)
+        e -= e.dot(d) * d
+        e /= np.linalg.norm(e)
+        fast, still = tcp + e * rng.uniform(0.10, 0.25), tcp - d * rng.uniform(0.03, 0.07)
+        velocities = np.array([-e * rng.uniform(1.0, 3.0), np.zeros(3)])
+        human = HumanPoints(np.array([fast, still]), np.array([0.01, 0.01]), True, 0.0, velocities)
+        filt.reset(q, v, gripper=0.1)
+        out = filt.step(FilterInputs(np.concatenate([q, v, np.zeros(6)]), np.r_[q, v], 0.1, 0.1, human))
+        if out.diagnostics.fallback == "least shortfall" and gap(q, still) < 0.05:
+            closings += (gap(out.q_next, still) - gap(q, still)) / DT < -0.01
+    return closings
+
+
+def test_the_least_shortfall_qp_keeps_a_present_contact_before_a_possible_one(arm):
+    """One slack shared by every human row lets the deep rows of an anticipated fast hand
+    set how far a contact that is already there may close; a slack per row, a present
+    contact's weighing more, closes such contacts less often (3 against 7 of these
+    squeezes; a plain L1 sum, every row weighing the same, closes 15)."""
+    per_row, shared = squeeze_closings(arm, True), squeeze_closings(arm, False)
+    assert shared >= 5 and per_row < shared
+
+
 def test_diagnostics_report_timing_and_active_constraints(arm):
     filt = SafetyFilter(arm)
     filt.reset(arm.q_home)
