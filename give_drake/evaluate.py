@@ -3,13 +3,15 @@
     python -m give_drake.evaluate [--scenario FILE] [--policy NAME] [--trials N] [--seed S]
                                   [--out DIR] [--workers K] [--executor local|ray]
                                   [--ray-address ADDR] [--duration D] [--blocks A,B]
-                                  [--baseline DIR] [--no-cameras] [--set section.field=value ...]
+                                  [--baseline DIR] [--no-cameras] [--preset give]
+                                  [--set section.field=value ...]
 
 ``--scenario`` is a scenario file (N trials of it, seeds varying) or a suite file
 (``give_drake.evaluation.suite``).  Episodes run in K spawned processes
 (``--executor local``) or as Ray tasks (``--executor ray``); a rerun with the same
 ``--out`` resumes (``give_drake.evaluation.sweep``).  A bad suite exits 2 with one
-line naming the file and the field.
+line naming the file and the field.  ``--preset give`` evaluates the shipped
+learned policy (``give_drake/scenario/presets.py``).
 """
 
 import argparse
@@ -22,6 +24,7 @@ from give_drake.evaluation import report
 from give_drake.evaluation.suite import (EvaluateError, Suite, check_overrides, check_policies,
                                          is_suite_file, load_suite, scenario_as_suite, suite_jobs)
 from give_drake.evaluation.sweep import baseline_rate, default_out_dir, run_sweep
+from give_drake.scenario.presets import PRESETS, preset_help
 
 # --- command line -------------------------------------------------------------
 
@@ -53,6 +56,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="override a scenario field in every trial, e.g. --set vgp.mode=none "
                              "(repeatable; checked like the YAML; the trial's own target, location, "
                              "participant and policy still win)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help=f"a named policy with the settings it needs ({preset_help()}); "
+                             "--policy and --set still win")
     parser.add_argument("--report-only", action="store_true",
                         help="run nothing: write results.json and the report from the episodes "
                              "already in --out (a partial or interrupted sweep)")
@@ -77,6 +83,9 @@ def build_suite(args: argparse.Namespace) -> Suite:
                 block.trials, block.trials_per_cell = args.trials, 0
     else:
         suite = scenario_as_suite(args.scenario, args.trials or 1)
+    if args.preset:
+        suite.policies = [PRESETS[args.preset].policy]
+        suite.overrides = [*suite.overrides, *PRESETS[args.preset].settings]
     if args.policy:
         suite.policies = [args.policy]
         check_policies(suite.policies)

@@ -2,7 +2,8 @@
 
     python -m give_drake.simulate [--scenario diagrams/handover.yaml] [--out DIR]
                                   [--seed N] [--duration S] [--meshcat]
-                                  [--set section.field=value ...] [--no-progress]
+                                  [--preset give] [--set section.field=value ...]
+                                  [--no-progress]
 
 Writes into DIR (default: a new ``runs/<timestamp>`` folder):
 
@@ -15,6 +16,7 @@ Writes into DIR (default: a new ``runs/<timestamp>`` folder):
   give.mp4       the GIVE-augmented head image with the instruction under it
   head_*.png, give_*.png, give_strip.jpg   keyframes (first frame, then every 5 s)
 
+``--preset give`` runs the shipped learned policy (``give_drake/scenario/presets.py``).
 A bad scenario file or ``--set`` exits with code 2 and a one-line message naming
 the file and the field.  ``--meshcat`` serves the live view and prints its URL.
 Ctrl-C stops the episode, writes what was recorded so far (``"interrupted":
@@ -30,6 +32,7 @@ from pathlib import Path
 from give_drake.common.paths import DEFAULT_SCENARIO
 from give_drake.common.records import new_run_dir
 from give_drake.scenario import ScenarioError, load_scenario
+from give_drake.scenario.presets import PRESETS, preset_help, preset_settings
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -50,6 +53,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         metavar="SECTION.FIELD=VALUE",
                         help="override any scenario field, e.g. --set vgp.mode=depth_adaptive "
                              "(repeatable; checked like the YAML)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help=f"a named policy with the settings it needs ({preset_help()}); "
+                             "--set values still win")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar")
     return parser.parse_args(argv)
@@ -63,7 +69,8 @@ def main(argv=None) -> int:
             overrides["random_seed"] = args.seed
         if args.duration is not None:
             overrides["duration"] = args.duration
-        scenario = load_scenario(args.scenario, overrides, args.settings)
+        settings = [*(preset_settings(args.preset) if args.preset else []), *args.settings]
+        scenario = load_scenario(args.scenario, overrides, settings)
         out_dir = args.out or new_run_dir()
         from give_drake.diagram.episode import run_episode
         from give_drake.diagram.episode_summary import summary_lines

@@ -4,31 +4,10 @@ pathways as its only source of intent, the privileged ports unconnected.
 Each runs only until what it checks has happened."""
 
 import pytest
-from pydrake.systems.analysis import Simulator
 
-from give_drake.diagram.builder import MakeGiveDiagram
+from episode_runs import handed_over, run_until
 from give_drake.diagram.episode import TrialSpec, trial_scenario
 from give_drake.policy.expert import ExpertStage
-
-PRIVILEGED = ("body_poses", "human_phase", "palm")
-
-
-def run_until(scenario, done, limit: float):
-    """Simulate in 0.5 s steps until ``done(give, context)`` or ``limit`` s."""
-    give = MakeGiveDiagram(scenario)
-    simulator = Simulator(give.diagram)
-    simulator.Initialize()
-    context = simulator.get_context()
-    policy = give.system("policy")
-    policy_context = policy.GetMyContextFromRoot(context)
-    assert not any(policy.GetInputPort(p).HasValue(policy_context) for p in PRIVILEGED)
-    while context.get_time() < limit and not done(give, context):
-        simulator.AdvanceTo(context.get_time() + 0.5)
-    return give, context
-
-
-def handed_over(give, context) -> bool:
-    return give.monitor.results(context)["stages"]["handover"]
 
 
 def test_grounded_reaches_handover_in_the_default_scenario():

@@ -87,9 +87,11 @@ def test_missing_manifest_unlisted_file_and_bad_manifest(copy):
 def test_record_weights_keeps_other_entries(copy):
     other = copy.with_name("other.pt")
     other.write_bytes(b"x" * 10)
+    shipped = set(json.loads((copy.parent / MANIFEST_NAME).read_text())["files"])
     record_weights(other)
     files = json.loads((copy.parent / MANIFEST_NAME).read_text())["files"]
-    assert set(files) == {"hand_net.pt", "other.pt"} and files["other.pt"]["bytes"] == 10
+    assert "hand_net.pt" in shipped
+    assert set(files) == shipped | {"other.pt"} and files["other.pt"]["bytes"] == 10
     check_weights(copy)
     check_weights(other)
 

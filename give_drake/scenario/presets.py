@@ -1,0 +1,33 @@
+"""Named policy presets: ``simulate --preset NAME`` and ``evaluate --preset NAME``.
+
+A preset is a policy backend with the ``--set`` overrides it needs to run as it
+was trained.  The learned ``give`` net was trained on head images with the
+fixed-K ray drawn (``vgp.mode=ray``), not the default scenario's depth-adaptive
+ray, so ``--set policy.backend=flow`` alone is refused with that hint.  A
+user's own ``--set`` values are applied after the preset's, so they win.
+"""
+
+import dataclasses as dc
+
+
+@dc.dataclass(frozen=True)
+class Preset:
+    policy: str                    # a POLICY_BACKENDS name
+    settings: tuple[str, ...]      # --set strings, applied before the user's
+    about: str
+
+
+PRESETS = {
+    "give": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_give.pt"),
+                   "the shipped learned GIVE policy (flow matching, skeleton + ray + SIP)"),
+}
+
+
+def preset_settings(name: str) -> list[str]:
+    """The ``--set`` strings of preset ``name``, the policy backend first."""
+    preset = PRESETS[name]
+    return [f"policy.backend={preset.policy}", *preset.settings]
+
+
+def preset_help() -> str:
+    return "; ".join(f"{name}: {p.about}" for name, p in PRESETS.items())

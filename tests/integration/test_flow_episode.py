@@ -1,0 +1,27 @@
+"""The shipped ``give`` flow checkpoint drives the robot: learned perception, cameras,
+the variant's fixed-K ray overlay and SIP text, the privileged ports unconnected.
+
+The episode runs only until the monitor sees the handover (or the time limit)."""
+
+from episode_runs import handed_over, run_until
+from give_drake.diagram.episode import TrialSpec, trial_scenario
+from give_drake.policy.flow.flow_backend import DEFAULT_CHECKPOINT, FlowBackend, check_listed_weights
+from give_drake.scenario.presets import PRESETS
+
+
+def test_the_shipped_give_weights_match_their_manifest():
+    check_listed_weights(DEFAULT_CHECKPOINT)
+    backend = FlowBackend(DEFAULT_CHECKPOINT, vgp_mode="ray")
+    assert backend.config.variant == "give" and backend.variant.instruction == "sip"
+    assert backend.replan_period == (backend.config.horizon - 1) * backend.step
+
+
+def test_the_shipped_give_checkpoint_reaches_handover_in_the_default_scenario():
+    preset = PRESETS["give"]
+    scenario = trial_scenario(TrialSpec(policy=preset.policy, overrides=list(preset.settings)))
+    assert scenario.perception.backend == "learned" and scenario.head_camera.enabled
+    give, context = run_until(scenario, handed_over, scenario.duration)
+    results = give.monitor.results(context)
+    assert results["stages"] == {"identify": True, "grasp": True, "react": True,
+                                 "handover": True}, results
+    assert not any(results["flags"].values()), results["flags"]
