@@ -3,7 +3,7 @@
     python -m give_drake.train --dataset DIR --variant give --steps 3000 --out runs/flow_give
                                [--device cpu|cuda] [--batch-size 32] [--lr 3e-4] [--seed 0]
                                [--val-every 250] [--threads N] [--state-noise S] [--cue-lead S]
-                               [--set FIELD=JSON ...] [--quiet]
+                               [--color-jitter J] [--set FIELD=JSON ...] [--quiet]
 
 Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
 differ, the network does not; see give_drake/policy/flow/configuration_flow.py).
@@ -61,6 +61,9 @@ def main(argv=None) -> int:
                         help="seconds before each start, while its cue gesture is visible, "
                              "whose frames learn the start's chunk (0: the demonstrations as "
                              "recorded)")
+    parser.add_argument("--color-jitter", type=float, default=0.0,
+                        help="0..1: recolour the head images in training (hue, saturation, "
+                             "brightness), the drawn overlay kept")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=JSON")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -74,7 +77,8 @@ def main(argv=None) -> int:
                         steps=args.steps, device=args.device, batch_size=args.batch_size,
                         lr=args.lr, seed=args.seed, val_every=args.val_every,
                         checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet,
-                        state_noise=args.state_noise, cue_lead=args.cue_lead)
+                        state_noise=args.state_noise, cue_lead=args.cue_lead,
+                        color_jitter=args.color_jitter)
     try:
         config = FlowPolicyConfig(variant=args.variant, **parse_overrides(args.set))
         check_options(opts)

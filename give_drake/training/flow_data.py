@@ -65,13 +65,17 @@ class FlowSamples:
     tokens: np.ndarray        # (T, L) int64
     chunks: np.ndarray        # (T, H, 10) float32
     episodes: list[int]
+    overlay: np.ndarray | None = None   # (T, h, w) bool: head pixels the variant's overlay drew
 
     def __len__(self) -> int:
         return len(self.state)
 
     def batch(self, index: np.ndarray) -> dict:
-        return {"head": self.head[index], "wrist": self.wrist[index], "state": self.state[index],
-                "tokens": self.tokens[index], "actions": self.chunks[index]}
+        out = {"head": self.head[index], "wrist": self.wrist[index], "state": self.state[index],
+               "tokens": self.tokens[index], "actions": self.chunks[index]}
+        if self.overlay is not None:
+            out["overlay"] = self.overlay[index]
+        return out
 
 
 def hand_observation(arrays: dict, k: int) -> HandObservation:
@@ -189,7 +193,8 @@ def load_samples(reader, episodes: list[int], config: FlowPolicyConfig,
             progress(e)
     fields = ("head", "wrist", "state", "tokens", "chunks")
     return FlowSamples(*(np.concatenate([p[f] for p in parts]) for f in fields),
-                       episodes=list(episodes))
+                       episodes=list(episodes),
+                       overlay=np.concatenate([p["overlay"] for p in parts]))
 
 
 def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordVocabulary,
@@ -197,17 +202,20 @@ def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordV
     overlay = config.variant_inputs.overlay
     arrays = reader.episode_arrays(e)
     raw_head = reader.decode_video(e, HEAD)
-    heads = []
+    heads, drawn = [], []
     for k, raw in enumerate(raw_head):
+        plain = resize_rgb(raw, config.head_size)
         if overlay == "none":
-            heads.append(resize_rgb(raw, config.head_size))
+            heads.append(plain)
+            drawn.append(np.zeros(plain.shape[:2], dtype=bool))
             continue
         obs = hand_observation(arrays, k)
         heads.append(variant_head_image(raw, obs, recorded_ray(arrays, k, overlay, obs),
                                         overlay, config.head_size, vgp))
+        drawn.append(np.any(heads[-1] != plain, axis=-1))
     wrist = np.stack([resize_rgb(w, config.wrist_size) for w in reader.decode_video(e, WRIST)])
     texts = episode_texts(reader, e, config.variant_inputs.instruction)
-    return {"head": np.stack(heads), "wrist": wrist,
+    return {"head": np.stack(heads), "overlay": np.stack(drawn), "wrist": wrist,
             "state": arrays[STATE].astype(np.float32),
             "tokens": np.stack([vocabulary.encode(t, config.max_words) for t in texts]),
             "chunks": _chunks(arrays, config.horizon, cue_lead_frames)}

@@ -19,7 +19,9 @@ whole batch row, in training only; the state gets Gaussian noise of
 ``state_noise`` times its std (``Trainer.noisy_state`` says why).  With
 ``cue_lead`` > 0 s the chunks of the frames that wait for a start while its cue
 (pointing, open palm) is visible are the start's own (``flow_data``,
-"Cue-aligned starts"), training and held-out alike.  Validation:
+"Cue-aligned starts"), training and held-out alike.  With ``color_jitter`` > 0
+the head images are recoloured per sample, the drawn overlay kept
+(``color_jitter``), in training only.  Validation:
 the eq. 3 loss on held-out episodes with a fixed noise seed (comparable
 between validations).
 """
@@ -48,7 +50,7 @@ from give_drake.training.flow_data import (all_texts, check_dataset, dataset_sta
 
 CHECKPOINT, FINAL, FINAL_FP16 = "checkpoint.pt", "policy.pt", "policy_fp16.pt"
 # Options that runs from before they were recorded trained with (so those still resume).
-OPTIONS_BEFORE_RECORDED = {"state_noise": 0.0, "cue_lead": 0.0}
+OPTIONS_BEFORE_RECORDED = {"state_noise": 0.0, "cue_lead": 0.0, "color_jitter": 0.0}
 
 
 class TrainError(ValueError):
@@ -74,6 +76,7 @@ class TrainOptions:
     shift_px: int = 4
     state_noise: float = 0.0      # std of the state's training noise, in units of its std
     cue_lead: float = 0.0         # s of a start's wait relabelled with it (flow_data: cue-aligned)
+    color_jitter: float = 0.0     # 0..1: head-image colour jitter, overlay kept (``color_jitter``)
     seed: int = 0
     threads: int = 0              # 0: torch's default
     quiet: bool = False
@@ -82,7 +85,8 @@ class TrainOptions:
         """What must match when a run is resumed."""
         return {"dataset": str(Path(self.dataset).resolve()), "variant": self.variant,
                 "batch_size": self.batch_size, "lr": self.lr, "seed": self.seed,
-                "state_noise": self.state_noise, "cue_lead": self.cue_lead}
+                "state_noise": self.state_noise, "cue_lead": self.cue_lead,
+                "color_jitter": self.color_jitter}
 
 
 def check_options(opts: TrainOptions) -> None:
@@ -102,6 +106,8 @@ def check_options(opts: TrainOptions) -> None:
         raise TrainError(f"--state-noise must be a number >= 0, got {opts.state_noise}")
     if not (opts.cue_lead >= 0 and math.isfinite(opts.cue_lead)):
         raise TrainError(f"--cue-lead must be a number of seconds >= 0, got {opts.cue_lead}")
+    if not 0.0 <= opts.color_jitter <= 1.0:
+        raise TrainError(f"--color-jitter must be in [0, 1], got {opts.color_jitter}")
     if opts.val_every < 1 or opts.checkpoint_every < 1:
         raise TrainError("--val-every and --checkpoint-every must be >= 1")
 
@@ -126,6 +132,45 @@ def random_shift(images: torch.Tensor, pad: int, generator: torch.Generator) -> 
     out = x[torch.arange(b)[:, None, None, None], torch.arange(3)[None, :, None, None],
             rows[:, None, :, None], cols[:, None, None, :]]
     return out.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+
+
+def jitter_matrices(angle: torch.Tensor, saturation: torch.Tensor,
+                    brightness: torch.Tensor) -> torch.Tensor:
+    """(B,) each -> (B, 3, 3) colour maps M = b (P + s (R - P)) on linear RGB.
+
+    R is the rotation by ``angle`` about the grey axis u = (1, 1, 1)/sqrt 3 (Rodrigues:
+    R = cos a I + sin a [u]x + (1 - cos a) u u^T), a hue rotation; P = u u^T projects on
+    grey, so R - P turns the colour part only and s scales it (saturation); b scales
+    all (brightness).  Greys stay grey; a = 2 pi / 3 takes red to green."""
+    u = torch.full((3,), 1.0 / math.sqrt(3.0))
+    cross = torch.tensor([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    grey = torch.outer(u, u)
+    c, s_ = torch.cos(angle)[:, None, None], torch.sin(angle)[:, None, None]
+    rotation = c * torch.eye(3) + s_ * cross + (1.0 - c) * grey
+    return brightness[:, None, None] * (grey + saturation[:, None, None] * (rotation - grey))
+
+
+def color_jitter(images: torch.Tensor, keep: torch.Tensor | None, strength: float,
+                 generator: torch.Generator) -> torch.Tensor:
+    """(B, H, W, 3) uint8, each image recoloured by ``jitter_matrices`` with a hue
+    rotation of up to +-180 deg x strength, saturation x U[1 -+ strength/2] and
+    brightness x U[1 -+ 0.3 strength]; pixels in ``keep`` (B, H, W), the drawn
+    overlay, are left as drawn.  The demonstrations have one participant (one
+    sleeve, one skin tone): without it the net reads the person, not the prompt."""
+    if strength <= 0:
+        return images
+    b = images.shape[0]
+
+    def spread(half_width: float) -> torch.Tensor:
+        return (torch.rand(b, generator=generator) * 2.0 - 1.0) * half_width
+
+    maps = jitter_matrices(spread(math.pi * strength), 1.0 + spread(0.5 * strength),
+                           1.0 + spread(0.3 * strength))
+    out = torch.einsum("bij,bhwj->bhwi", maps, images.float()).round().clamp(0, 255)
+    out = out.to(torch.uint8)
+    if keep is not None:
+        out = torch.where(keep.to(images.device)[..., None], images, out)
+    return out
 
 
 class Trainer:
@@ -207,8 +252,9 @@ class Trainer:
     def train_step(self) -> float:
         index = self.rng.integers(0, len(self.train_data), self.opts.batch_size)
         batch = self._to_device(self.train_data.batch(index))
-        batch["head"] = random_shift(batch["head"].cpu(), self.opts.shift_px,
-                                     self.generator).to(self.device)
+        head = color_jitter(batch["head"].cpu(), batch.pop("overlay", None),
+                            self.opts.color_jitter, self.generator)
+        batch["head"] = random_shift(head.cpu(), self.opts.shift_px, self.generator).to(self.device)
         batch["wrist"] = random_shift(batch["wrist"].cpu(), self.opts.shift_px,
                                       self.generator).to(self.device)
         batch["state"] = self.noisy_state(batch["state"])

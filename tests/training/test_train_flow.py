@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from dataclasses import replace as dc_replace
 
 import numpy as np
 import pytest
@@ -16,7 +17,8 @@ from give_drake.policy.flow.processor_flow import WordVocabulary
 from give_drake.common.hand_types import GESTURES
 from give_drake.training.flow_data import (FlowDataError, chunk_windows, cue_aligned_chunks,
                                            episode_texts, load_samples, split_episodes)
-from give_drake.training.train_flow import TrainError, TrainOptions, Trainer, random_shift, train
+from give_drake.training.train_flow import (TrainError, TrainOptions, Trainer, color_jitter,
+                                            jitter_matrices, random_shift, train)
 from planning.action_chunk import ActionChunk
 
 TINY = FlowPolicyConfig(head_size=(24, 32), wrist_size=(12, 16), head_widths=(8, 16),
@@ -120,6 +122,51 @@ def test_a_dataset_without_hand_records_trains_only_the_baseline(tmp_path):
         load_samples(reader, [0], FlowPolicyConfig(variant="give"), vocab)
 
 
+def test_jitter_matrices_turn_hue_about_grey_and_scale_saturation_and_brightness():
+    third = torch.tensor([2.0 * np.pi / 3.0])
+    turn = jitter_matrices(third, torch.ones(1), torch.ones(1))[0]
+    assert torch.allclose(turn @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.0, 1.0, 0.0]),
+                          atol=1e-6)
+    grey = torch.tensor([0.4, 0.4, 0.4])
+    for angle, sat, bright in ((1.0, 1.0, 1.0), (2.5, 0.3, 1.0), (-1.0, 1.7, 1.0)):
+        m = jitter_matrices(torch.tensor([angle]), torch.tensor([sat]), torch.tensor([bright]))[0]
+        assert torch.allclose(m @ grey, grey, atol=1e-6)
+    flat = jitter_matrices(torch.zeros(1), torch.zeros(1), torch.full((1,), 0.5))[0]
+    assert torch.allclose(flat @ torch.tensor([0.9, 0.3, 0.0]), torch.full((3,), 0.2), atol=1e-6)
+
+
+def test_color_jitter_recolours_the_scene_and_keeps_the_overlay():
+    images = torch.zeros((8, 6, 6, 3), dtype=torch.uint8)
+    images[..., 2] = 200                                       # a blue sleeve
+    keep = torch.zeros((8, 6, 6), dtype=torch.bool)
+    keep[:, 2, :] = True                                       # the drawn ray
+    images[:, 2, :] = torch.tensor([255, 0, 255], dtype=torch.uint8)
+    out = color_jitter(images, keep, 1.0, torch.Generator().manual_seed(0))
+    assert torch.equal(out[:, 2], images[:, 2])
+    changed = (out[:, 0, 0].int() - images[:, 0, 0].int()).abs().sum(dim=1)
+    assert (changed > 30).sum() >= 6                           # most images recoloured
+    assert torch.equal(color_jitter(images, keep, 0.0, torch.Generator()), images)
+
+
+def test_a_jittered_training_step_runs_and_validation_is_not_jittered(dataset, tmp_path):
+    opts = TrainOptions(dataset=dataset, out=tmp_path / "cj", color_jitter=1.0, batch_size=4,
+                        quiet=True)
+    trainer = Trainer(opts, open_reader(dataset), TINY)
+    assert np.isfinite(trainer.train_step())
+    first = trainer.validation_loss()
+    assert first == trainer.validation_loss()                  # fixed noise, no jitter
+
+
+def test_samples_mark_the_overlay_pixels_the_variant_drew(dataset):
+    reader = open_reader(dataset)
+    vocab = WordVocabulary.build([BASE, SIP])
+    give = load_samples(reader, [0], dc_replace(TINY, variant="give"), vocab)
+    baseline = load_samples(reader, [0], dc_replace(TINY, variant="baseline"), vocab)
+    assert give.overlay.shape == give.head.shape[:3] and give.overlay.any()
+    assert not baseline.overlay.any()
+    assert "overlay" in give.batch(np.array([0, 1]))
+
+
 def test_random_shift_moves_whole_images():
     g = torch.Generator().manual_seed(0)
     images = torch.zeros(8, 10, 12, 3, dtype=torch.uint8)
@@ -174,6 +221,7 @@ def test_resume_continues_and_refuses_other_options(run, dataset):
     (["--device", "tpu"], "--device"),
     (["--state-noise", "-1"], "--state-noise"),
     (["--cue-lead", "-1"], "--cue-lead"),
+    (["--color-jitter", "1.5"], "--color-jitter"),
 ])
 def test_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, args, named):
     rc = train_cli.main(["--dataset", str(dataset), "--out", str(tmp_path / "o"), "--quiet", *args])
@@ -257,6 +305,7 @@ def test_a_run_from_before_state_noise_was_recorded_still_resumes(run, dataset, 
     payload = torch.load(old / "checkpoint.pt", weights_only=True)
     del payload["training"]["options"]["state_noise"]
     del payload["training"]["options"]["cue_lead"]
+    del payload["training"]["options"]["color_jitter"]
     torch.save(payload, old / "checkpoint.pt")
     step = payload["training"]["step"]
     summary = train(TrainOptions(**{**opts.__dict__, "out": old, "steps": step + 10}),
