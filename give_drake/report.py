@@ -2,7 +2,10 @@
 compare several folders (one sweep per VGP mode or per block) in one report.
 
     python -m give_drake.report DIR
-    python -m give_drake.report DIR1 DIR2 ... --out COMPARE_DIR
+    python -m give_drake.report DIR1 DIR2 ... --out COMPARE_DIR [--labels A,B,...]
+
+With ``--labels``, each folder's episodes are one method of that name; naming a flow
+variant (baseline, vgp_keypoints, vgp_ray, give) puts the paper's numbers beside it.
 """
 
 from __future__ import annotations
@@ -21,15 +24,21 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None,
                         help="with several folders: where the merged results.json and report go")
     parser.add_argument("--title", default="GIVE evaluation: comparison")
+    parser.add_argument("--labels", default=None,
+                        help="comma-separated method names, one per folder (with --out)")
     args = parser.parse_args(argv)
     if len(args.out_dir) > 1 and args.out is None:
         print("error: several folders need --out (where the comparison is written)", file=sys.stderr)
+        return 2
+    if args.labels and args.out is None:
+        print("error: --labels needs --out (labels name the methods of a comparison)", file=sys.stderr)
         return 2
     try:
         if args.out is None:
             path = write_report_from_results(args.out_dir[0])
         else:        # merge_results names the folder it cannot read
-            path = write_comparison(args.out, args.out_dir, args.title)
+            labels = args.labels.split(",") if args.labels else None
+            path = write_comparison(args.out, args.out_dir, args.title, labels)
     except (OSError, ValueError) as e:
         message = str(e) if args.out else f"{args.out_dir[0]}: cannot read results.json ({e})"
         print(f"error: {message}", file=sys.stderr)

@@ -78,6 +78,9 @@ class GiveDiagram:
         if self.diagram.HasSubsystemNamed("policy"):
             policy = self.system("policy")
             results["policy_error_reason"] = policy.error_reason(context)
+            model = getattr(policy.backend, "model_record", None)
+            if model is not None:
+                results["policy_model"] = model()
             decision = getattr(policy.backend, "decision_record", None)
             if decision is not None:
                 results["policy_decision"] = _with_localisation_errors(decision(), self.scenario)

@@ -30,6 +30,7 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
+from give_drake.evaluation import paper_results as paper
 from give_drake.evaluation.failure_causes import CAUSES, pathway_cause
 
 STAGES = ("identify", "grasp", "react", "handover")
@@ -88,12 +89,22 @@ def trial_of(record: dict) -> dict:
 
 
 def method_of(record: dict) -> str:
-    """The policy, with the trial's scenario overrides (``evaluate --set``) if any:
+    """The record's ``method`` label (``report --labels``) if it has one, else the policy
+    with the trial's scenario overrides (``evaluate --set``) if any:
     ``grounded (vgp.mode=none)``."""
+    if record.get("method"):
+        return str(record["method"])
     trial = trial_of(record)
     overrides = trial.get("overrides") or []
     policy = str(trial.get("policy", "unknown"))
     return f"{policy} ({', '.join(overrides)})" if overrides else policy
+
+
+def variant_of(record: dict) -> str | None:
+    """The flow variant behind a record, when the paper has a row for it: the policy's
+    own ``policy_model`` record (new episodes), else a ``method`` label naming one."""
+    variant = (record.get("policy_model") or {}).get("variant") or record.get("method")
+    return variant if variant in paper.PAPER_NAMES else None
 
 
 def metrics_of(record: dict) -> dict:
@@ -180,7 +191,43 @@ def staged_success_table(records: list[dict]) -> str:
             rows.append([method if i == 0 else "", label] + [rates[s].cell() for s in STAGES])
         overall = stage_rates(method_records)
         rows.append(["", "**Overall**"] + [overall[s].cell() for s in STAGES])
+        rows += paper_setting_rows(method_variant(method_records))
     return markdown_table(["Method", "Setting"] + [STAGE_TITLES[s] for s in STAGES], rows)
+
+
+def method_variant(records: list[dict]) -> str | None:
+    """The one paper variant all of a method's records share, else None."""
+    variants = {variant_of(r) for r in records}
+    return variants.pop() if len(variants) == 1 else None
+
+
+def paper_cells(counts: tuple[int, ...], trials: int) -> list[str]:
+    return [Rate(k, trials).cell() for k in counts]
+
+
+def paper_setting_rows(variant: str | None) -> list[list[str]]:
+    """The paper's Table 2 rows (and its Table 3 overall) for a variant it ran."""
+    if variant not in paper.PER_SETTING:
+        return []
+    label = f"*paper: {paper.PAPER_NAMES[variant]}*"
+    rows = [[label if i == 0 else "", f"Setting {setting}"] + paper_cells(counts, paper.SETTING_TRIALS)
+            for i, (setting, counts) in enumerate(paper.PER_SETTING[variant].items())]
+    return rows + [["", "**Overall**"] + paper_cells(paper.ABLATION[variant], paper.ABLATION_TRIALS)]
+
+
+def ablation_table(records: list[dict]) -> str:
+    """Paper Table 3 layout: each method whose variant the paper ran, in the paper's
+    order, its overall staged rates and the paper's beneath them."""
+    order = list(paper.PAPER_NAMES)
+    methods = [(method_variant(group), method, group)
+               for method, group in group_by(records, method_of).items()]
+    rows = []
+    for variant, method, group in sorted((m for m in methods if m[0]), key=lambda m: order.index(m[0])):
+        ours = stage_rates(group)
+        rows.append([method, "ours"] + [ours[s].cell() for s in STAGES])
+        rows.append(["", f"paper: {paper.PAPER_NAMES[variant]}"]
+                    + paper_cells(paper.ABLATION[variant], paper.ABLATION_TRIALS))
+    return markdown_table(["Method", ""] + [STAGE_TITLES[s] for s in STAGES], rows)
 
 
 def location_object_table(records: list[dict], stage: str) -> str:
@@ -221,7 +268,21 @@ def participant_table(records: list[dict], splits: dict[str, str] | None = None)
             people = by_participant.get(n, [])
             row.append(stage_rates(people)["identify"].cell() if people else "-")
         rows.append(row)
+        variant = method_variant(group)
+        if variant in paper.PARTICIPANTS:
+            rows.append([f"*paper: {paper.PAPER_NAMES[variant]}*"]
+                        + paper_participant_cells(paper.PARTICIPANTS[variant], names, splits))
     return markdown_table(header, rows)
+
+
+def paper_participant_cells(counts: tuple[int, int, int], names: list[str],
+                            splits: dict[str, str] | None) -> list[str]:
+    """The paper's seen participant under our first seen one, its unseen A and B under
+    our first two unseen ones (in name order); '-' elsewhere."""
+    seen = [n for n in names if participant_split(n, splits) == "seen"][:1]
+    unseen = [n for n in names if participant_split(n, splits) != "seen"][:2]
+    column = dict(zip(seen, counts[:1])) | dict(zip(unseen, counts[1:]))
+    return [Rate(column[n], paper.PARTICIPANT_TRIALS).cell() if n in column else "-" for n in names]
 
 
 def _timing_values(records: list[dict]) -> dict[str, list[float]]:
@@ -450,6 +511,8 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
                       render(chosen) if chosen else "No episodes in this table's blocks."])
 
     section("Staged success per setting", "staged", staged_success_table)
+    if any(variant_of(r) for r in records):
+        section("Ablation beside the paper (its Table 3)", "staged", ablation_table)
     section("Identify per location x object", "location_object",
             lambda rs: location_object_table(rs, "identify"))
     section("Identify & Grasp per location x object", "location_object",
@@ -489,22 +552,27 @@ def write_report_from_results(out_dir: Path) -> Path:
                         meta.get("title", "GIVE evaluation"))
 
 
-def merge_results(folders: list[Path]) -> dict:
+def merge_results(folders: list[Path], labels: list[str] | None = None) -> dict:
     """One results dict from several ``evaluate`` folders (e.g. one sweep per VGP
     mode, or one per block): the episodes side by side, each method (policy +
-    its ``--set`` overrides) its own column.  An episode that two folders both
-    hold (same method and trial key) is taken from the later folder, and
-    ``meta["replaced"]`` counts them; the blocks behind each table and the
-    participant splits are the union of the folders'."""
+    its ``--set`` overrides, or the folder's entry in ``labels``: a flow variant's
+    name there brings the paper's numbers beside it) its own column.  An episode
+    that two folders both hold (same method and trial key) is taken from the
+    later folder, and ``meta["replaced"]`` counts them; the blocks behind each
+    table and the participant splits are the union of the folders'."""
+    if labels is not None and len(labels) != len(folders):
+        raise ValueError(f"--labels: {len(labels)} label(s) for {len(folders)} folder(s)")
     episodes, runs, blocks, splits = {}, [], {}, {}
     replaced = 0
-    for folder in folders:
+    for i, folder in enumerate(folders):
         try:
             results = json.loads((Path(folder) / "results.json").read_text())
         except (OSError, ValueError) as e:
             raise ValueError(f"{folder}: cannot read results.json ({e})") from None
         meta = results.get("meta", {})
         for record in results.get("episodes", []):
+            if labels is not None:
+                record["method"] = labels[i]
             key = (method_of(record), record.get("trial_key") or json.dumps(trial_of(record), sort_keys=True))
             replaced += key in episodes
             episodes[key] = record
@@ -518,9 +586,10 @@ def merge_results(folders: list[Path]) -> dict:
                      "folders": [str(f) for f in folders], "replaced": replaced}}
 
 
-def write_comparison(out_dir: Path, folders: list[Path], title: str = "GIVE evaluation: comparison") -> Path:
+def write_comparison(out_dir: Path, folders: list[Path], title: str = "GIVE evaluation: comparison",
+                     labels: list[str] | None = None) -> Path:
     """``merge_results`` of ``folders`` written as ``out_dir``'s results.json and report."""
-    merged = merge_results(folders)
+    merged = merge_results(folders, labels)
     merged["meta"]["title"] = title
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -288,3 +288,74 @@ def test_comparison_needs_out_and_names_a_bad_folder(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     assert report_cli.main([str(good), str(tmp_path / "missing"), "--out", str(tmp_path / "c")]) == 2
     assert "missing: cannot read results.json" in capsys.readouterr().err
+
+
+# --- the paper beside ours -------------------------------------------------------
+
+def _flow_records(variant, identified, handed_over, trials=30, via_model=True):
+    records = []
+    for i in range(trials):
+        r = make_record(policy="flow", setting=1 + i % 2,
+                        stages=(i < identified, i < handed_over, i < handed_over, i < handed_over))
+        r["trial"]["overrides"] = [f"policy.flow.checkpoint={variant}.pt"]
+        r["trial_key"] += f"-{i}"
+        if via_model:
+            r["policy_model"] = {"backend": "flow", "variant": variant}
+        records.append(r)
+    return records
+
+
+def test_ablation_table_puts_the_papers_row_under_each_variant_in_its_order():
+    records = _flow_records("give", 28, 23) + _flow_records("baseline", 12, 0)
+    records += [make_record(policy="expert") for _ in range(3)]          # no paper row
+    table = report.ablation_table(records)
+    lines = table.splitlines()[2:]
+    assert len(lines) == 4                           # two variants x (ours, paper); no expert
+    assert "baseline.pt" in lines[0] and "| ours | 12/30 (40.0%" in lines[0]
+    assert "paper: pi0.5 | 14/30 (46.7%" in lines[1] and "0/30 (0.0%" in lines[1]
+    assert "give.pt" in lines[2] and "28/30 (93.3%" in lines[2] and "23/30 (76.7%" in lines[2]
+    assert "paper: + VGP & SIP (GIVE) | 26/30 (86.7% [70.3, 94.7])" in lines[3]
+    assert "24/30 (80.0% [62.7, 90.5])" in lines[3]
+
+
+def test_staged_and_participant_tables_carry_the_papers_rows_for_give():
+    staged = report.staged_success_table(_flow_records("give", 28, 23))
+    assert "| *paper: + VGP & SIP (GIVE)* | Setting 1 | 12/15 (80.0%" in staged
+    assert "|  | Setting 2 | 14/15 (93.3%" in staged and staged.count("**Overall**") == 2
+    records = [make_record(policy="flow", participant=p, stages=(i < 9, False, False, False))
+               for p in ("unseen_2", "seen", "unseen_1") for i in range(10)]
+    for r in records:
+        r["policy_model"] = {"variant": "give"}
+    table = report.participant_table(records)
+    paper_row = [line for line in table.splitlines() if "paper" in line]
+    assert paper_row == ["| *paper: + VGP & SIP (GIVE)* | 8/10 (80.0% [49.0, 94.3]) "
+                         "| 8/10 (80.0% [49.0, 94.3]) | 6/10 (60.0% [31.3, 83.2]) |"]
+    assert "paper" not in report.participant_table(
+        [make_record(participant="seen")])           # an expert run has no paper row
+
+
+def test_comparison_labels_name_each_folders_method_and_bring_the_papers_numbers(tmp_path):
+    def old_folder(name, variant, identified, handed_over):   # records from before policy_model
+        records = _flow_records(variant, identified, handed_over, via_model=False)
+        for r in records:
+            r["block"] = "staged"
+        return _sweep_folder(tmp_path / name, records, {"staged": ["staged"]})
+    folders = [old_folder("b", "baseline", 10, 0), old_folder("r", "vgp_ray", 20, 5)]
+    out = tmp_path / "cmp"
+    assert report_cli.main([*map(str, folders), "--out", str(out), "--labels", "baseline,vgp_ray"]) == 0
+    text = (out / "report.md").read_text()
+    ablation = text.split("## Ablation beside the paper (its Table 3)")[1].split("##")[0]
+    assert "| baseline | ours | 10/30" in ablation and "| vgp_ray | ours | 20/30" in ablation
+    assert "paper: + VGP (keypoints + ray) | 21/30 (70.0%" in ablation
+    assert report_cli.main([*map(str, folders), "--out", str(out), "--labels", "one"]) == 2
+    assert report_cli.main([str(folders[0]), "--labels", "give"]) == 2
+
+
+def test_the_papers_counts_are_its_percentages():
+    from give_drake.evaluation import paper_results as paper
+    table3 = {"baseline": (46.7, 6.7, 3.3, 0.0), "vgp_keypoints": (56.7, 30.0, 13.3, 3.3),
+              "vgp_ray": (70.0, 60.0, 23.3, 20.0), "give": (86.7, 80.0, 80.0, 80.0)}
+    for variant, percentages in table3.items():
+        assert [round(100 * k / 30, 1) for k in paper.ABLATION[variant]] == list(percentages)
+    for variant, settings in paper.PER_SETTING.items():       # Table 2 sums to Table 3
+        assert tuple(map(sum, zip(*settings.values()))) == paper.ABLATION[variant]

@@ -4,6 +4,7 @@ the variant's fixed-K ray overlay and SIP text, the privileged ports unconnected
 The episode runs only until the monitor sees the handover (or the time limit)."""
 
 from episode_runs import handed_over, run_until
+from give_drake.common.weights_manifest import file_digest
 from give_drake.diagram.episode import TrialSpec, trial_scenario
 from give_drake.policy.flow.flow_backend import DEFAULT_CHECKPOINT, FlowBackend, check_listed_weights
 from give_drake.scenario.presets import PRESETS
@@ -25,3 +26,5 @@ def test_the_shipped_give_checkpoint_reaches_handover_in_the_default_scenario():
     assert results["stages"] == {"identify": True, "grasp": True, "react": True,
                                  "handover": True}, results
     assert not any(results["flags"].values()), results["flags"]
+    model = give.episode_results(context)["policy_model"]      # the record names the network
+    assert model["variant"] == "give" and model["sha256"] == file_digest(DEFAULT_CHECKPOINT)["sha256"]

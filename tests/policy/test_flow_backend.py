@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
 from give_drake.common.paths import DEFAULT_SCENARIO
-from give_drake.common.weights_manifest import WeightsFileError, record_weights
+from give_drake.common.weights_manifest import WeightsFileError, file_digest, record_weights
 from give_drake.policy.flow.checkpoint import save_checkpoint
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.flow_backend import FlowBackend
@@ -119,6 +119,13 @@ def test_variants_read_their_own_instruction(tmp_path):
     assert FlowBackend(_checkpoint(tmp_path, "vgp_ray")).instruction(obs) == BASE
     assert FlowBackend(_checkpoint(tmp_path, "give")).instruction(
         dc.replace(obs, instruction="")) == BASE
+
+
+def test_the_episode_record_names_the_variant_and_the_checkpoint(tmp_path):
+    path = _checkpoint(tmp_path, "vgp_keypoints")
+    record = FlowBackend(path).model_record()
+    assert record == {"backend": "flow", "variant": "vgp_keypoints", "checkpoint": str(path),
+                      "sha256": file_digest(path)["sha256"]}
 
 
 def test_reset_makes_chunks_repeat(tmp_path):

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from give_drake.common.paths import MODELS_DIR, REPO_ROOT
-from give_drake.common.weights_manifest import check_weights, manifest_path, read_manifest
+from give_drake.common.weights_manifest import check_weights, file_digest, manifest_path, read_manifest
 from give_drake.policy.flow.checkpoint import load_policy
 from give_drake.policy.flow.config import FlowBackendConfig
 from give_drake.policy.flow.processor_flow import resize_rgb
@@ -73,6 +73,7 @@ class FlowBackend:
         check_listed_weights(path)
         self.model, self.vocabulary, payload = load_policy(path)
         self.path = Path(path)
+        self.checkpoint_sha256 = file_digest(path)["sha256"]
         self.config = self.model.config
         self.variant = self.config.variant_inputs
         if vgp_mode is not None and vgp_mode != self.variant.overlay:
@@ -102,6 +103,12 @@ class FlowBackend:
                              f"chunk's span, {self.config.horizon} waypoints every {self.step} s) "
                              f"or 0 for the whole chunk, got {period}")
         return float(period)
+
+    def model_record(self) -> dict:
+        """Which network drove the episode, for its record (``policy_model``): the
+        report groups and compares variants by it."""
+        return {"backend": "flow", "variant": self.config.variant, "checkpoint": str(self.path),
+                "sha256": self.checkpoint_sha256}
 
     def reset(self) -> None:
         self._generator = torch.Generator().manual_seed(self.seed)
