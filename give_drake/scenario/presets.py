@@ -20,6 +20,11 @@ class Preset:
 PRESETS = {
     "give": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_give.pt"),
                    "the shipped learned GIVE policy (flow matching, skeleton + ray + SIP)"),
+    # The paper's ablation (its Table 3): the same network and training, other inputs.
+    "baseline": Preset("flow", ("vgp.mode=none", "policy.flow.checkpoint=models/flow_baseline.pt"),
+                       "the learned ablation baseline (raw head image, base instruction)"),
+    "vgp_ray": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_vgp_ray.pt"),
+                      "the learned ablation variant with skeleton + ray, base instruction"),
 }
 
 

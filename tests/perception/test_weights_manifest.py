@@ -148,3 +148,12 @@ def test_train_hand_refuses_bad_pose_mix_and_parts_before_rendering(argv, named,
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and named in err
     assert not (tmp_path / "w.pt").exists()
+
+
+def test_every_shipped_weight_file_is_listed_and_all_fit_in_25_mb():
+    listed = json.loads((MODELS_DIR / MANIFEST_NAME).read_text())["files"]
+    shipped = sorted(p.name for p in MODELS_DIR.glob("*.pt"))
+    assert shipped == sorted(listed)
+    for name in shipped:
+        check_weights(MODELS_DIR / name)
+    assert sum((MODELS_DIR / n).stat().st_size for n in shipped) <= 25 * 2**20
