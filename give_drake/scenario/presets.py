@@ -23,6 +23,9 @@ PRESETS = {
     # The paper's ablation (its Table 3): the same network and training, other inputs.
     "baseline": Preset("flow", ("vgp.mode=none", "policy.flow.checkpoint=models/flow_baseline.pt"),
                        "the learned ablation baseline (raw head image, base instruction)"),
+    "vgp_keypoints": Preset("flow", ("vgp.mode=keypoints",
+                                     "policy.flow.checkpoint=models/flow_vgp_keypoints.pt"),
+                            "the learned ablation variant with the skeleton, base instruction"),
     "vgp_ray": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_vgp_ray.pt"),
                       "the learned ablation variant with skeleton + ray, base instruction"),
 }
