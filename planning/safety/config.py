@@ -45,6 +45,19 @@ class HumanClearanceConfig:
 
 
 @dataclass
+class HumanLinkClearanceConfig:
+    """The shoulder and upper arm on their exact URDF boxes against the human's
+    spheres (constraints/human_link_clearance.py), with human_clearance's d_min,
+    anticipation and barrier: the sphere cover cannot see these links' boxes
+    sweep when they turn."""
+    enabled: bool = True
+    frames: list[str] = field(default_factory=lambda: ["arm_link1", "arm_link2"])
+    points_per_box: int = 3                # rows per box, for its nearest human points
+    activation_distance: float = 0.40      # m (to the anticipated human): rows used below it (0.15
+                                           # measured no better than without the rows, BENCHMARKS.md)
+
+
+@dataclass
 class AbovePalmConfig:
     enabled: bool = True
     h_min: float = 0.10           # m above the palm plane outside the funnel
@@ -154,6 +167,7 @@ class SafetyFilterConfig:
     joint_velocity: JointVelocityLimitConfig = field(default_factory=JointVelocityLimitConfig)
     joint_acceleration: JointAccelerationLimitConfig = field(default_factory=JointAccelerationLimitConfig)
     human_clearance: HumanClearanceConfig = field(default_factory=HumanClearanceConfig)
+    human_link_clearance: HumanLinkClearanceConfig = field(default_factory=HumanLinkClearanceConfig)
     above_palm: AbovePalmConfig = field(default_factory=AbovePalmConfig)
     table_clearance: TableClearanceConfig = field(default_factory=TableClearanceConfig)
     self_clearance: SelfClearanceConfig = field(default_factory=SelfClearanceConfig)

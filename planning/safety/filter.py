@@ -27,7 +27,8 @@ speed-separation slack freed (diagnostics.fallback says so).
 
 Least shortfall (``least_shortfall``): if the fallback QP fails too (several barriers, each
 reachable alone, cannot be met together within the joint box), it is solved
-once more with every human-clearance row r softened by its OWN slack s_r >= 0,
+once more with every human-clearance row r (the sphere rows and the shoulder
+and upper arm's box rows, ``human_link_clearance``) softened by its OWN slack s_r >= 0,
 
     g_r^T v + s_r >= lo_r   (every human row r),   joint box and other rows hard,
     minimise  (v - v_prev)^T (W + eps I) (v - v_prev) + sum_r (w_s s_r^2 + SHORTFALL_WEIGHT s_r)
@@ -118,6 +119,7 @@ from planning.safety.constraints.joint_acceleration_limit import (JointAccelerat
 from planning.safety.constraints.joint_position_limit import (JointPositionLimit, JointPositionLimitConfig,
                                                              braking_speeds)
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
+from planning.safety.constraints.human_link_clearance import HumanLinkClearance
 from planning.safety.constraints.own_arm_clearance import OwnArmClearance
 from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
 from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
@@ -137,7 +139,7 @@ SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of a barrier slack in the la
 # only once the hand's motion is anticipated (HumanClearance.present): an L1 sum alone
 # lets the many rows of a far, fast hand outvote the two rows of a hand already touching.
 PRESENT_CONTACT_PRIORITY = 10.0
-SOFTENED_CONSTRAINTS = ("human_clearance",)   # the rows the least-shortfall QP softens
+SOFTENED_CONSTRAINTS = ("human_clearance", "human_link_clearance")   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
 LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance")
 # Its OSQP iteration budget, in multiples of the first passes' ``max_iter``: it is
@@ -219,6 +221,8 @@ class SafetyFilter:
             (JointAccelerationLimit(cfg.joint_acceleration), cfg.joint_acceleration.enabled)) if on]
         optional = (
             (lambda: HumanClearance(len(self.spheres), cfg.human_clearance), cfg.human_clearance.enabled),
+            (lambda: HumanLinkClearance(arm, cfg.human_link_clearance, cfg.human_clearance),
+             cfg.human_clearance.enabled and cfg.human_link_clearance.enabled),
             (lambda: AbovePalm(cfg.above_palm), cfg.above_palm.enabled),
             (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
             (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
@@ -594,11 +598,15 @@ class SafetyFilter:
         A_ext[rows[used], NX + np.flatnonzero(used)] = 1.0
         lo_ext, hi_ext = np.r_[lo, np.zeros(r)], np.r_[hi, np.full(r, np.inf)]
         c = self._shortfall_cost(state, NX + r)
-        c[NX:][self._human.present] *= PRESENT_CONTACT_PRIORITY
+        c[NX:][self._present_contacts()] *= PRESENT_CONTACT_PRIORITY
         result = self._shortfall_qp.solve(c, A_ext, lo_ext, hi_ext)
         x = result.x[:NX].copy()
         x[SLACK] = max(x[SLACK], float(np.max(result.x[NX:], initial=0.0)))
         return replace(result, x=x, y=result.y[:m])
+
+    def _present_contacts(self) -> np.ndarray:
+        """Mask over the softened rows (in their order): a contact there now."""
+        return np.concatenate([c.present for c in self.row_constraints if c.name in SOFTENED_CONSTRAINTS])
 
     def assemble(self, state: StepState, context: StepContext, slack: bool = False):
         """(A, lo, hi) of the QP: one identity block with the intersected joint

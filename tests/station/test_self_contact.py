@@ -51,8 +51,8 @@ def fold_target(arm, probe, row, steps=150, speed=0.6, dt=0.01):
         pair = probe.pair_distance(probe.box_poses(q, GRIPPER_OPEN), row)
         i, j = probe.pairs[row]
         jac = {}
-        grad = pair.normal @ (probe._point_jacobian(i, pair.point_distal, jac)
-                              - probe._point_jacobian(j, pair.point_proximal, jac))
+        grad = pair.normal @ (probe.links.point_jacobian(i, pair.point_distal, jac)
+                              - probe.links.point_jacobian(j, pair.point_proximal, jac))
         q = q - speed * dt * grad / np.linalg.norm(grad)
     return q
 

@@ -67,8 +67,10 @@ def anticipated_radii(state: StepState, context: StepContext) -> np.ndarray:
     radii = context.human.radii
     if not context.anticipate:
         return radii
-    u = context.human_velocities
-    return radii + np.sqrt(np.einsum("nk,nk->n", u, u)) * look_ahead_time(state)
+    if "anticipated_radii" not in context.cache:       # shared by the sphere and link-box rows
+        u = context.human_velocities
+        context.cache["anticipated_radii"] = radii + np.sqrt(np.einsum("nk,nk->n", u, u)) * look_ahead_time(state)
+    return context.cache["anticipated_radii"]
 
 
 def human_distances(state: StepState, context: StepContext) -> HumanDistances:

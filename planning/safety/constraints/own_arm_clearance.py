@@ -36,13 +36,13 @@ from dataclasses import dataclass
 
 import coal
 import numpy as np
-import pinocchio as pin
 
 from planning.robot_model import ArmModel
 from planning.safety.barrier import barrier_rate_lower_bound, relax_to_reachable
 from planning.safety.config import OwnArmClearanceConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
-from planning.safety.sphere_cover import CollisionBox, urdf_collision_boxes
+from planning.safety.link_boxes import LinkBoxes
+from planning.safety.sphere_cover import CollisionBox
 
 # Box frames: the pads are expressed in the gripper frame (``urdf_collision_boxes``).
 DISTAL_FRAMES = ("arm_link5", "arm_link6", "gripper_link")
@@ -69,39 +69,25 @@ class OwnArmClearance(Constraint):
 
     def __init__(self, arm: ArmModel, config: OwnArmClearanceConfig | None = None):
         self.config = config or OwnArmClearanceConfig()
-        self.model = arm.model
-        self.data = arm.model.createData()
-        self.boxes = urdf_collision_boxes(arm.side)
+        self.links = LinkBoxes(arm)
+        self.boxes = self.links.boxes
         self.pairs = own_arm_pairs(self.boxes)
         if not self.pairs:
             raise ValueError(f"{self.name}: no distal/proximal box pairs in the {arm.side} arm's URDF")
-        self._frame_ids = [self.model.getFrameId(f"{arm.side}_{b.frame}") for b in self.boxes]
         # The functors keep raw pointers to the shapes: the shapes must live as long.
         self._shapes = [coal.Box(*b.size) for b in self.boxes]
         self._functors = [coal.ComputeDistance(self._shapes[j], self._shapes[i]) for i, j in self.pairs]
-        self._unique_frames = sorted(set(self._frame_ids))
-        self._box_frame = np.array([self._unique_frames.index(f) for f in self._frame_ids])
-        self._box_rotations = np.array([b.rotation for b in self.boxes])
-        self._box_centres = np.array([b.centre for b in self.boxes])
-        self._box_slides = np.array([b.slide for b in self.boxes])
         self._bounding_radius = np.array([0.5 * float(np.linalg.norm(b.size)) for b in self.boxes])
         self._distal = np.array([i for i, _ in self.pairs])
         self._proximal = np.array([j for _, j in self.pairs])
-        self._half = np.array([0.5 * b.size for b in self.boxes])
+        self._half = self.links.half_sizes
         self._request = coal.DistanceRequest()
         self._cache = None
         super().__init__(len(self.pairs))
 
     def box_poses(self, q: np.ndarray, finger_travel: float) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (B, 3, 3) and centres (B, 3) of every box at ``q``
-        (the kinematics and frame Jacobians of this data are then at ``q``)."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        frames = np.array([self.data.oMf[f].homogeneous for f in self._unique_frames])[self._box_frame]
-        rotations = frames[:, :3, :3] @ self._box_rotations
-        centres = np.einsum("bij,bj->bi", frames[:, :3, :3],
-                            self._box_centres + finger_travel * self._box_slides) + frames[:, :3, 3]
-        return rotations, centres
+        """World rotations (B, 3, 3) and centres (B, 3) of every box at ``q`` (``LinkBoxes.poses``)."""
+        return self.links.poses(q, finger_travel)
 
     def _transform(self, poses, box: int, cache: dict):
         if box not in cache:
@@ -130,15 +116,6 @@ class OwnArmClearance(Constraint):
         return np.array([self.pair_distance(poses, row, transforms).distance
                          for row in range(len(self.pairs))])
 
-    def _point_jacobian(self, box: int, point: np.ndarray, frame_jacobians: dict) -> np.ndarray:
-        """(3, 6): velocity of the material point ``point`` of ``box``'s link."""
-        fid = self._frame_ids[box]
-        if fid not in frame_jacobians:
-            frame_jacobians[fid] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-        jac = frame_jacobians[fid]
-        x, y, z = point - self.data.oMf[fid].translation
-        return jac[:3] - np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]) @ jac[3:]
-
     def _rows(self, q: np.ndarray, finger_travel: float):
         """(rows, gradients (k, 6), distances) of the pairs near enough this step;
         the last answer is reused while q and the opening stay the same (an arm at rest)."""
@@ -151,8 +128,8 @@ class OwnArmClearance(Constraint):
         for k, row in enumerate(rows):
             i, j = self.pairs[row]
             pair = self.pair_distance(poses, row, transforms)
-            grads[k] = pair.normal @ (self._point_jacobian(i, pair.point_distal, frame_jacobians)
-                                      - self._point_jacobian(j, pair.point_proximal, frame_jacobians))
+            grads[k] = pair.normal @ (self.links.point_jacobian(i, pair.point_distal, frame_jacobians)
+                                      - self.links.point_jacobian(j, pair.point_proximal, frame_jacobians))
             distances[k] = pair.distance
         self._cache = (key, (rows, grads, distances))
         return rows, grads, distances

@@ -74,8 +74,8 @@ def fold_into_shoulder(arm, filt, steps=150):
         pair = probe.pair_distance(poses, row)
         i, j = probe.pairs[row]
         jacobians = {}
-        grad = pair.normal @ (probe._point_jacobian(i, pair.point_distal, jacobians)
-                              - probe._point_jacobian(j, pair.point_proximal, jacobians))
+        grad = pair.normal @ (probe.links.point_jacobian(i, pair.point_distal, jacobians)
+                              - probe.links.point_jacobian(j, pair.point_proximal, jacobians))
         v = -0.6 * grad / np.linalg.norm(grad)
         out = filt.step(FilterInputs(np.concatenate([q, v, np.zeros(6)]),
                                      np.concatenate([q, filt.memory.v]), gripper_state=2 * GRIPPER_OPEN))
