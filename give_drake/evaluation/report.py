@@ -196,7 +196,11 @@ def staged_success_table(records: list[dict]) -> str:
 
 
 def method_variant(records: list[dict]) -> str | None:
-    """The one paper variant all of a method's records share, else None."""
+    """The one paper variant all of a method's records share, else None; None too
+    when a record has the far hand (the paper's staged numbers are near-hand trials,
+    and it gives no far-hand counts)."""
+    if any(trial_of(r).get("far_hand") for r in records):
+        return None
     variants = {variant_of(r) for r in records}
     return variants.pop() if len(variants) == 1 else None
 
@@ -511,7 +515,7 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
                       render(chosen) if chosen else "No episodes in this table's blocks."])
 
     section("Staged success per setting", "staged", staged_success_table)
-    if any(variant_of(r) for r in records):
+    if any(method_variant(group) for group in group_by(records, method_of).values()):
         section("Ablation beside the paper (its Table 3)", "staged", ablation_table)
     section("Identify per location x object", "location_object",
             lambda rs: location_object_table(rs, "identify"))

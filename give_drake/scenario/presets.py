@@ -28,6 +28,10 @@ PRESETS = {
                             "the learned ablation variant with the skeleton, base instruction"),
     "vgp_ray": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_vgp_ray.pt"),
                       "the learned ablation variant with skeleton + ray, base instruction"),
+    "give_adaptive": Preset("flow", ("vgp.mode=depth_adaptive",
+                                     "policy.flow.checkpoint=models/flow_give_adaptive.pt"),
+                            "the learned GIVE variant with the depth-adaptive ray + SIP (hands "
+                            "near, as in its demonstrations: on far hands it does not start)"),
 }
 
 

@@ -318,6 +318,15 @@ def test_ablation_table_puts_the_papers_row_under_each_variant_in_its_order():
     assert "24/30 (80.0% [62.7, 90.5])" in lines[3]
 
 
+def test_far_hand_runs_get_no_paper_rows():
+    """The paper's staged counts are near-hand trials; it reports no far-hand counts."""
+    records = _flow_records("give", 13, 3)
+    for r in records:
+        r["trial"]["far_hand"] = True
+    assert "paper" not in report.staged_success_table(records)
+    assert report.ablation_table(records).count("\n") == 1      # header and rule only
+
+
 def test_staged_and_participant_tables_carry_the_papers_rows_for_give():
     staged = report.staged_success_table(_flow_records("give", 28, 23))
     assert "| *paper: + VGP & SIP (GIVE)* | Setting 1 | 12/15 (80.0%" in staged
