@@ -6,8 +6,8 @@ J_F = [J_lin; J_ang]) the material point at world position p moves at
 
     p_dot = J_X(p) v,    J_X(p) = J_lin - [p - o_F]_x J_ang,
 
-which, unlike a sphere's centre, sees the link turn about an axis through the
-point's neighbourhood (a box corner sweeping as the link rotates).
+which includes the link's rotation about the frame origin: a box corner sweeps
+as the link turns, where a sphere's distance to a point would not change.
 Used by ``own_arm_clearance`` (box against box) and ``human_link_clearance``
 (box against the human's spheres).
 """
@@ -52,23 +52,18 @@ class LinkBoxes:
 
     def point_jacobian(self, box: int, point: np.ndarray, frame_jacobians: dict) -> np.ndarray:
         """(3, 6): velocity of the material point ``point`` (world) of ``box``'s
-        link, at the configuration of the last ``poses`` call; ``frame_jacobians``
-        caches the frame Jacobians within one step."""
-        fid = self.frame_ids[box]
-        if fid not in frame_jacobians:
-            frame_jacobians[fid] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-        jac = frame_jacobians[fid]
-        x, y, z = point - self.data.oMf[fid].translation
-        return jac[:3] - np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]) @ jac[3:]
+        link (``point_jacobians`` for one point)."""
+        return self.point_jacobians(np.array([box]), np.asarray(point)[None], frame_jacobians)[0]
 
-    def point_jacobians(self, boxes: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """(R, 3, 6): ``point_jacobian`` of every (box, world point) pair at once."""
-        frames = np.asarray(self.frame_ids)[boxes]
-        jacobians, origins = {}, {}
-        for fid in set(frames.tolist()):
-            jacobians[fid] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-            origins[fid] = self.data.oMf[fid].translation
-        jac = np.array([jacobians[f] for f in frames])                           # (R, 6, 6)
-        r = points - np.array([origins[f] for f in frames])                      # (R, 3)
-        # [r]_x J_ang = r x (each column of J_ang)
-        return jac[:, :3] - np.cross(r[:, :, None], jac[:, 3:], axis=1)
+    def point_jacobians(self, boxes: np.ndarray, points: np.ndarray,
+                        frame_jacobians: dict | None = None) -> np.ndarray:
+        """(R, 3, 6): J_X(p) of every (box, world point) pair, at the configuration
+        of the last ``poses`` call; ``frame_jacobians`` may cache the frame
+        Jacobians within one step."""
+        cache = {} if frame_jacobians is None else frame_jacobians
+        frames = [self.frame_ids[b] for b in np.asarray(boxes).tolist()]   # Pinocchio wants int indices
+        for fid in set(frames) - cache.keys():
+            cache[fid] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        jac = np.array([cache[f] for f in frames])                               # (R, 6, 6)
+        r = points - np.array([self.data.oMf[f].translation for f in frames])    # (R, 3)
+        return jac[:, :3] - np.cross(r[:, :, None], jac[:, 3:], axis=1)         # [r]_x J_ang, column by column
