@@ -1,11 +1,12 @@
 """Train the flow-matching action-chunk policy on a collected dataset.
 
-    python -m give_drake.train --dataset DIR --variant give --steps 3000 --out runs/flow_give
+    python -m give_drake.train --dataset DIR [DIR ...] --variant give --steps 3000 --out runs/flow_give
                                [--device cpu|cuda] [--batch-size 32] [--lr 3e-4] [--seed 0]
                                [--val-every 250] [--threads N] [--state-noise S] [--cue-lead S]
                                [--color-jitter J] [--set FIELD=JSON ...] [--quiet]
 
-Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
+Several ``--dataset`` folders train on their episodes end to end
+(``give_drake/datasets/dataset_union.py``).  Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
 differ, the network does not; see give_drake/policy/flow/configuration_flow.py).
 ``--set`` overrides a FlowPolicyConfig field, e.g. ``--set head_size=[48,64]``
 or ``--set tau_schedule='"beta"'``.  Rerunning with the same ``--out`` resumes
@@ -45,7 +46,8 @@ def main(argv=None) -> int:
     from give_drake.policy.flow.configuration_flow import VARIANTS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, required=True)
+    parser.add_argument("--dataset", type=Path, nargs="+", required=True,
+                        help="one or more collected datasets (their episodes concatenated)")
     parser.add_argument("--variant", default="give", choices=list(VARIANTS))
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--out", type=Path, required=True)
@@ -68,12 +70,14 @@ def main(argv=None) -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
 
-    from give_drake.datasets.lerobot_format import DatasetFormatError, LeRobotDatasetReader
+    from give_drake.datasets.dataset_union import open_datasets
+    from give_drake.datasets.lerobot_format import DatasetFormatError
     from give_drake.policy.flow.checkpoint import CheckpointError
     from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
     from give_drake.training.train_flow import TrainError, TrainOptions, check_options, train
 
-    opts = TrainOptions(dataset=args.dataset, out=args.out, variant=args.variant,
+    dataset = args.dataset[0] if len(args.dataset) == 1 else args.dataset
+    opts = TrainOptions(dataset=dataset, out=args.out, variant=args.variant,
                         steps=args.steps, device=args.device, batch_size=args.batch_size,
                         lr=args.lr, seed=args.seed, val_every=args.val_every,
                         checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet,
@@ -82,7 +86,7 @@ def main(argv=None) -> int:
     try:
         config = FlowPolicyConfig(variant=args.variant, **parse_overrides(args.set))
         check_options(opts)
-        summary = train(opts, LeRobotDatasetReader(opts.dataset), config)
+        summary = train(opts, open_datasets(opts.dataset_paths), config)
     except (TrainError, DatasetFormatError, CheckpointError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

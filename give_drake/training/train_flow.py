@@ -59,7 +59,7 @@ class TrainError(ValueError):
 
 @dc.dataclass
 class TrainOptions:
-    dataset: Path
+    dataset: Path | list[Path]    # one folder, or several trained on end to end
     out: Path
     variant: str = "give"
     steps: int = 3000
@@ -81,9 +81,17 @@ class TrainOptions:
     threads: int = 0              # 0: torch's default
     quiet: bool = False
 
+    @property
+    def dataset_paths(self) -> list[Path]:
+        if isinstance(self.dataset, (list, tuple)):
+            return [Path(d) for d in self.dataset]
+        return [Path(self.dataset)]
+
     def recorded(self) -> dict:
-        """What must match when a run is resumed."""
-        return {"dataset": str(Path(self.dataset).resolve()), "variant": self.variant,
+        """What must match when a run is resumed (one dataset: its folder, as before
+        several could be given; several: the list)."""
+        folders = [str(d.resolve()) for d in self.dataset_paths]
+        return {"dataset": folders[0] if len(folders) == 1 else folders, "variant": self.variant,
                 "batch_size": self.batch_size, "lr": self.lr, "seed": self.seed,
                 "state_noise": self.state_noise, "cue_lead": self.cue_lead,
                 "color_jitter": self.color_jitter}
@@ -100,8 +108,11 @@ def check_options(opts: TrainOptions) -> None:
         raise TrainError(f"--device must be cpu or cuda, got '{opts.device}'")
     if opts.device == "cuda" and not torch.cuda.is_available():
         raise TrainError("--device cuda: torch sees no CUDA device")
-    if not Path(opts.dataset).is_dir():
-        raise TrainError(f"--dataset {opts.dataset}: no such folder")
+    if not opts.dataset_paths:
+        raise TrainError("--dataset: give at least one folder")
+    for folder in opts.dataset_paths:
+        if not folder.is_dir():
+            raise TrainError(f"--dataset {folder}: no such folder")
     if not (opts.state_noise >= 0 and math.isfinite(opts.state_noise)):
         raise TrainError(f"--state-noise must be a number >= 0, got {opts.state_noise}")
     if not (opts.cue_lead >= 0 and math.isfinite(opts.cue_lead)):
@@ -319,7 +330,7 @@ class Trainer:
 
 def train(opts: TrainOptions, reader, config: FlowPolicyConfig | None = None) -> dict:
     """Run (or resume) training to ``opts.steps`` on ``reader`` (a LeRobotDatasetReader of
-    ``opts.dataset``); returns the run summary."""
+    ``opts.dataset``, or a DatasetUnion of several); returns the run summary."""
     from tqdm import tqdm
 
     trainer = Trainer(opts, reader, config)
@@ -362,19 +373,33 @@ def _fmt(value) -> str:
 
 
 def _summary(trainer: Trainer) -> dict:
-    summary = {"options": {k: str(v) if isinstance(v, Path) else v
-                           for k, v in dc.asdict(trainer.opts).items()},
+    summary = {"options": {k: _jsonable(v) for k, v in dc.asdict(trainer.opts).items()},
                "config": config_to_dict(trainer.config),
                "dataset": {"episodes": trainer.reader.num_episodes,
                            "frames": trainer.reader.num_frames,
                            "train_episodes": trainer.train_episodes,
                            "val_episodes": trainer.val_episodes,
-                           "train_frames": len(trainer.train_data)},
+                           "train_frames": len(trainer.train_data),
+                           "parts": _dataset_parts(trainer.reader)},
                "steps": trainer.step, "wall_s": trainer.wall_s,
                "final": trainer.history[-1] if trainer.history else None,
                "parameters": sum(p.numel() for p in trainer.model.parameters())}
     (trainer.out / "train.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _jsonable(value):
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return str(value) if isinstance(value, Path) else value
+
+
+def _dataset_parts(reader) -> list[dict]:
+    """Folder, episodes and frames of each dataset trained on."""
+    if hasattr(reader, "summary"):
+        return reader.summary()
+    return [{"dataset": str(Path(reader.root).resolve()), "episodes": reader.num_episodes,
+             "frames": reader.num_frames}]
 
 
 def plot_curve(history: list[dict], path: Path, title: str) -> None:

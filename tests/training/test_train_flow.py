@@ -191,7 +191,9 @@ def test_tiny_run_writes_a_loadable_checkpoint(run):
     assert all(np.isfinite(row["val_loss"]) for row in log if row["val_loss"] is not None)
     assert log[-1]["train_loss"] < log[0]["train_loss"]
     assert summary["dataset"] == {"episodes": 2, "frames": 40, "train_episodes": [0],
-                                  "val_episodes": [1], "train_frames": 20}
+                                  "val_episodes": [1], "train_frames": 20,
+                                  "parts": [{"dataset": str(opts.dataset.resolve()),
+                                             "episodes": 2, "frames": 40}]}
     model, vocab, payload = load_policy(out / "policy_fp16.pt")
     assert payload["base_instruction"] == BASE and payload["config"]["variant"] == "give"
     batch = {"head": torch.zeros(1, 24, 32, 3, dtype=torch.uint8),
@@ -228,6 +230,26 @@ def test_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, args, nam
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and named in err
+
+
+def test_two_datasets_train_end_to_end_and_resume_only_with_both(dataset, tmp_path, capsys):
+    far = write_dataset(tmp_path / "far", episodes=2, frames=10)
+    out = tmp_path / "both"
+    tiny = ["--set", "head_size=[24,32]", "--set", "wrist_size=[12,16]",
+            "--set", "head_widths=[8,16]", "--set", "wrist_widths=[8]", "--set", "context_dim=32",
+            "--set", "head_hidden=64", "--set", "head_blocks=2", "--set", "horizon=4"]
+    common = ["--out", str(out), "--batch-size", "4", "--val-every", "5", "--quiet", *tiny]
+    assert train_cli.main(["--dataset", str(dataset), str(far), "--steps", "5", *common]) == 0
+    summary = json.loads((out / "train.json").read_text())
+    assert summary["dataset"]["episodes"] == 4 and summary["dataset"]["frames"] == 60
+    assert [p["dataset"] for p in summary["dataset"]["parts"]] == [str(dataset.resolve()),
+                                                                   str(far.resolve())]
+    assert summary["options"]["dataset"] == [str(dataset), str(far)]
+    assert train_cli.main(["--dataset", str(dataset), str(far), "--steps", "7", *common]) == 0
+    assert json.loads((out / "train.json").read_text())["steps"] == 7
+    capsys.readouterr()
+    assert train_cli.main(["--dataset", str(dataset), "--steps", "9", *common]) == 2
+    assert "dataset" in capsys.readouterr().err
 
 
 def test_missing_dataset_exits_2(tmp_path, capsys):
