@@ -95,6 +95,7 @@ def summarise(reports: list[dict]) -> dict:
                 out[group][k] = out[group].get(k, 0) + n
     out["total_violations"] = sum(out["violations"].values())
     for key in ("human_contact_not_approaching", "human_contact_approaching_at_braking_limit",
+                "human_contact_approaching_pinched",
                 "human_contact_fixed_body", "human_contact_arm_moving",
                 "human_contact_arm_stopped", "pushed_acceleration_steps", "pushed_self_steps",
                 "near_human_steps", "safe_stops"):
@@ -103,6 +104,6 @@ def summarise(reports: list[dict]) -> dict:
                 "min_self_own_arm_distance", "min_self_shoulder_distance",
                 "min_self_elbow_wrist_distance", "min_position_margin"):
         out[key] = min(r[key] for r in reports)
-    for key in ("max_speed_ratio", "max_acceleration"):
+    for key in ("max_speed_ratio", "max_acceleration", "max_approaching_contact_force"):
         out[key] = max(r[key] for r in reports)
     return out

@@ -41,6 +41,11 @@ action at that step could have avoided.  Contacts are judged on the right arm (t
 safety filter moves); a hand that touches a part of the robot no joint command
 moves (chest, head, base, the other arm) is counted apart
 (``human_contact_fixed_body``, its minimum ``min_human_fixed_body_distance``).
+Of the approaching ones, too, ``human_contact_approaching_pinched`` counts the
+steps where the hand also touches a fixed body (a hand clamped between the arm
+and the chest: the contact ISO/TS 15066 treats as quasi-static, with the lowest
+force limits), and ``max_approaching_contact_force`` is the largest contact force
+between the human and the robot in those steps (N, the plant's contact results).
 Every arm contact is also split by whether the arm was still moving (some
 joint faster than ``SafetyThresholds.stopped_speed``: ``human_contact_arm_moving``)
 or already at rest (``human_contact_arm_stopped``: the human ran into it).  Accelerations above the threshold while the
@@ -196,6 +201,8 @@ class _Counts:
         "joint_position": 0, "joint_velocity": 0, "joint_acceleration": 0})
     human_contact_not_approaching: int = 0
     human_contact_approaching_at_braking_limit: int = 0   # of the approaching ones (module docstring)
+    human_contact_approaching_pinched: int = 0      # of the approaching ones: the hand also on a fixed body
+    max_approaching_contact_force: float = 0.0      # N, over the approaching steps
     human_contact_fixed_body: int = 0
     human_contact_arm_moving: int = 0
     human_contact_arm_stopped: int = 0
@@ -312,13 +319,17 @@ class SafetyChecker:
         c.steps += 1
         distance, closing, at_limit = self.clearances(query, plant_context)
         touching = min(distance["human"], distance["human_fixed_body"]) < th.human_clearance
-        self._check_human(distance["human"], closing, at_limit,
-                          arm_moving=bool(np.max(np.abs(v)) > th.stopped_speed))
+        force = self._human_force_on_robot(plant_context)
+        approaching = self._check_human(distance["human"], closing, at_limit,
+                                        arm_moving=bool(np.max(np.abs(v)) > th.stopped_speed))
+        if approaching:
+            c.human_contact_approaching_pinched += distance["human_fixed_body"] < th.human_clearance
+            c.max_approaching_contact_force = max(c.max_approaching_contact_force, force)
         c.min_human_fixed_body_distance = min(c.min_human_fixed_body_distance, distance["human_fixed_body"])
         c.human_contact_fixed_body += distance["human_fixed_body"] < th.human_clearance
         c.min_table_distance = min(c.min_table_distance, distance["table"])
         c.violations["table"] += distance["table"] < th.table_clearance
-        pushed_recently = self._pushed_recently(plant_context)     # updated every step
+        pushed_recently = self._pushed_recently(force)     # updated every step
         pushed = touching or self._touching or pushed_recently
         self._check_self(plant.GetPositions(plant_context, self._robot), pushed)
         self._check_joints(q, v, pushed)
@@ -328,11 +339,12 @@ class SafetyChecker:
                 c.filter_active_steps[name] = c.filter_active_steps.get(name, 0) + 1
             c.safe_stops += bool(diagnostics.safe_stop_reason)
 
-    def _pushed_recently(self, plant_context) -> bool:
-        """Whether the human's contact force on the robot acted this step or within
-        ``push_settle_time`` before it (the plant's contact results: hydroelastic
-        contact carries force a little before the signed distance reaches zero)."""
-        if self._human_force_on_robot(plant_context) > 0.0:
+    def _pushed_recently(self, force: float) -> bool:
+        """Whether the human's contact force on the robot (``force``, N, this step)
+        acted this step or within ``push_settle_time`` before it (the plant's contact
+        results: hydroelastic contact carries force a little before the signed
+        distance reaches zero)."""
+        if force > 0.0:
             self._since_push = 0.0
         else:
             self._since_push += self.dt
@@ -367,7 +379,8 @@ class SafetyChecker:
             claimed |= key in CLAIMED_SELF_KINDS and d < th.self_clearance
         c.pushed_self_steps += claimed and pushed
 
-    def _check_human(self, distance: float, closing: float, at_limit: bool, arm_moving: bool) -> None:
+    def _check_human(self, distance: float, closing: float, at_limit: bool, arm_moving: bool) -> bool:
+        """Count this step's arm contact; True when it is an approaching one."""
         c, th = self.counts, self.thresholds
         c.min_human_distance = min(c.min_human_distance, distance)
         c.near_human_steps += distance < th.near_human
@@ -379,8 +392,9 @@ class SafetyChecker:
             if closing < -th.approach_speed:
                 c.violations["human_contact_approaching"] += 1
                 c.human_contact_approaching_at_braking_limit += at_limit
-            else:
-                c.human_contact_not_approaching += 1
+                return True
+            c.human_contact_not_approaching += 1
+        return False
 
     def _check_joints(self, q: np.ndarray, v: np.ndarray, pushed: bool) -> None:
         c, th = self.counts, self.thresholds

@@ -91,6 +91,28 @@ def test_a_fast_approach_is_closing_at_the_braking_limit_and_a_slow_one_is_not(p
             slow["human_contact_approaching_at_braking_limit"]) == (1, 0)
 
 
+def test_a_hand_clamped_between_the_upper_arm_and_the_chest_is_counted_as_pinched(plant_and_context):
+    """The wrist between the upper arm and the chest touches both; the shoulder
+    turning into it is an approaching contact that is also pinched.  A hand on the
+    gripper alone is not pinched.  (The contact force comes from the plant's last
+    step, so a hand-placed state carries none.)"""
+    pinch = np.array([0.31, -0.27, 1.05])
+    reports = [sample(*plant_and_context, arm_v=s * np.eye(6)[k], wrist=pinch)
+               for k in (0, 1) for s in (1.0, -1.0)]
+    closing = [r for r in reports if r["violations"]["human_contact_approaching"]]
+    assert closing, "some shoulder motion closes on the clamped hand"
+    assert all(r["human_contact_approaching_pinched"] == 1 for r in closing)
+    opening = [r for r in reports if not r["violations"]["human_contact_approaching"]]
+    assert all(r["human_contact_approaching_pinched"] == 0 for r in opening)
+    arm = ArmModel("right")
+    offset = np.array([0.0, 0.03, 0.0])
+    J = arm.frame_jacobian(arm.q_home)[:3]
+    v = np.linalg.lstsq(J, 0.3 * offset / np.linalg.norm(offset), rcond=None)[0]
+    on_gripper = sample(*plant_and_context, arm_v=v, wrist=arm.tcp_pose(arm.q_home).translation + offset)
+    assert on_gripper["violations"]["human_contact_approaching"] == 1
+    assert on_gripper["human_contact_approaching_pinched"] == 0
+
+
 def test_joint_past_its_urdf_stop_and_gripper_in_the_table(plant_and_context):
     plant, root = plant_and_context
     robot = plant.GetModelInstanceByName("r1_lite")
