@@ -92,6 +92,7 @@ class SafetyFilterSystem(LeafSystem):
             raise ValueError("SafetyFilterSystem: arm_state is not finite at initialisation")
         memory = FilterMemory(np.array(x[:6]), np.array(x[6:]), width if np.isfinite(width) else 0.0, True)
         state.get_mutable_abstract_state(int(self._memory)).set_value(memory)
+        self.filter.restart_solvers()     # the QPs' warm starts are a cache outside the context
 
     def _update(self, context, state):
         memory = context.get_abstract_state(int(self._memory)).get_value()

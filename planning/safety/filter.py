@@ -97,7 +97,9 @@ reach in one step.
 
 The step is a function of (memory, inputs) -> (output, memory): ``FilterMemory``
 is everything carried between steps, so the Drake system can keep it in its
-state.  The OSQP warm start is a cache inside the filter.
+state.  The OSQP warm start is a cache inside the filter; ``reset`` (and the
+Drake system's initialisation) restarts it, so episodes do not depend on each
+other.
 """
 
 import math
@@ -293,6 +295,14 @@ class SafetyFilter:
     def reset(self, q: np.ndarray, v: np.ndarray | None = None, gripper: float = 0.0) -> None:
         self.memory = FilterMemory(np.array(q, dtype=float), np.zeros(NV) if v is None else np.array(v, float),
                                    float(gripper), True)
+        self.restart_solvers()
+
+    def restart_solvers(self) -> None:
+        """Forget every QP's warm start and adapted rho (``SafetyQp.restart``): a new
+        episode then runs as it would in a fresh process."""
+        for qp in (self.qp, self.last_pass_qp, self._shortfall_qp):
+            if qp is not None:
+                qp.restart()
 
     def step(self, inputs: FilterInputs) -> SafetyOutput:
         """Stateful convenience: ``compute`` with the filter's own memory."""

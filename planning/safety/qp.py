@@ -17,6 +17,9 @@ in the start is not 0, the start is reset with that dual set to 0: under
 rho_min such a dual only decays geometrically, tick after tick, into
 subnormal numbers, which make every ADMM iteration about twice as slow.
 A failed solve is retried once from a zero start.
+``restart`` forgets all of it (the start point and the rho OSQP has adapted):
+the next solve sets OSQP up anew, so an episode's solves do not depend on the
+episodes solved before it in the same process.
 
 A solve is accepted when OSQP reports "solved", or when it stopped early
 ("solved inaccurate", iteration limit) with the constraint violation
@@ -92,6 +95,10 @@ class SafetyQp:
         self.core = None
         self.last_good = None
         self._last_values = None
+
+    def restart(self) -> None:
+        """Forget the solver's state (module docstring); the next solve sets it up."""
+        self.solver = self.core = self.last_good = self._last_values = None
 
     def _csc(self, values: np.ndarray) -> sp.csc_matrix:
         _, rows = np.nonzero(self.pattern.T)             # column-major order: by column, then row

@@ -57,6 +57,16 @@ def run_with_filter(rig, case, **filter_args):
         rig.use_filter()
 
 
+def test_a_run_does_not_depend_on_the_runs_before_it(rig):
+    """The same case after another one on the same rig (the filter object kept)
+    gives the same report as on its own: the QPs restart with each episode."""
+    rig.use_filter()
+    short = [dc.replace(case, duration=0.6) for case in CASES]
+    first = rig.run(short[0])
+    rig.run(short[1])
+    assert rig.run(short[0]) == first
+
+
 def test_checker_catches_a_filter_with_its_human_rows_off(rig):
     config = dc.replace(rig._scenario.safety)
     config.human_clearance = dc.replace(config.human_clearance, enabled=False)

@@ -30,6 +30,20 @@ def test_warm_start_needs_fewer_iterations():
     assert warm < cold
 
 
+def test_a_restarted_qp_solves_as_a_fresh_one():
+    """After restart the answer and iteration count are a fresh solver's, bit for
+    bit; without it they carry the previous problem's warm start."""
+    used, restarted = SafetyQp(np.full(3, 2.0), 4), SafetyQp(np.full(3, 2.0), 4)
+    fresh = SafetyQp(np.full(3, 2.0), 4).solve(*box_problem(0.25))
+    for qp in (used, restarted):
+        qp.solve(*box_problem(0.9))
+    restarted.restart()
+    again, carried = restarted.solve(*box_problem(0.25)), used.solve(*box_problem(0.25))
+    np.testing.assert_array_equal(again.x, fresh.x)
+    assert again.iterations == fresh.iterations
+    assert not np.array_equal(carried.x, fresh.x) or carried.iterations != fresh.iterations
+
+
 def test_infeasible_problem_is_not_accepted():
     qp = SafetyQp(np.full(3, 2.0), 4)
     c, A, lo, hi = box_problem(0.25)
