@@ -41,6 +41,9 @@ class HumanClearanceConfig:
     points_per_sphere: int = 2
     exempt_in_release_funnel: bool = True
     anticipate: bool = True                # inflate each human sphere by its speed x the look-ahead
+    # True: a human point moving away lets the arm close on it at that speed (the drift
+    # term taken whole, as before session 15); False: only an approaching point moves the bound
+    credit_retreat: bool = False
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
 

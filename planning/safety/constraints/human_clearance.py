@@ -7,8 +7,16 @@ For robot sphere i (centre c_i, radius r_i, Jacobian J_i) and human point j
     d_ij_dot = n_ij^T (J_i v - u_j)
 
 and the barrier b = d_ij - d_min - margin is kept with the rule of
-``planning.safety.barrier``:  n_ij^T J_i v >= -alpha(b) + n_ij^T u_j.
+``planning.safety.barrier``:  n_ij^T J_i v >= -alpha(b) + max(n_ij^T u_j, 0).
 d is convex in c_i, so the linearised step never over-estimates the clearance.
+
+The drift term counts only when the point approaches (n^T u > 0): then the arm
+must back away.  A point moving away does not license the arm to close on it at
+its speed (``credit_retreat`` true restores the whole term, d_dot >= -alpha(b)):
+the robot's own motion towards the person is what speed and separation
+monitoring bounds, whatever the person does.  Traced in session 15: a hand
+clamped between the upper arm and the chest that eased off let the filter drive
+the upper arm after it at 1 m/s, 900 N of contact force on the hand.
 
 Anticipation (``anticipate``).  A moving human point can cover ground faster
 than the arm can stop.  If the arm starts braking now at its deceleration
@@ -143,6 +151,8 @@ class HumanClearance(Constraint):
         n = hd.normals[sphere_idx, point_idx]                             # (rows, 3)
         grad = np.einsum("ri,rij->rj", n, state.spheres.jacobians[sphere_idx])
         drift = np.einsum("ri,ri->r", n, context.human_velocities[point_idx])
+        if not cfg.credit_retreat:
+            drift = np.maximum(drift, 0.0)
         bounds = barrier_rate_lower_bound(d[use] - cfg.d_min - cfg.barrier.margin,
                                           cfg.barrier, state.dt, context.recover) + drift
         self._set_rows(state, context, rows, grad, bounds, A, lo)

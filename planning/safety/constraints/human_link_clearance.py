@@ -20,7 +20,8 @@ box towards p_j and the witness point w = p_j - (d + rho_j) n on the box,
 
 (``LinkBoxes.point_jacobian``: the velocity of the link's material point at w,
 the link's rotation included), and the barrier b = d - d_min - margin is kept
-as  -n^T J_X(w) v >= -alpha(b) - n^T u_j.  Rows whose gradient is below
+as  -n^T J_X(w) v >= -alpha(b) + max(-n^T u_j, 0) (a point moving away does not
+let the box close on it: ``human_clearance``'s ``credit_retreat``).  Rows whose gradient is below
 MIN_GRADIENT (a point the joints can hardly move, e.g. on joint 1's axis) are
 left out.  ``present`` marks rows inside d_min without the anticipation, as in
 ``human_clearance``; the filter's least-shortfall QP softens these rows like the
@@ -85,9 +86,11 @@ class HumanLinkClearance(Constraint):
             return
         box, slot, j, d, n, grads = box[keep], slot[keep], j[keep], d[keep], n[keep], grads[keep]
         rows = box * per_box + slot
-        lower = (barrier_rate_lower_bound(d - cfg.d_min - cfg.barrier.margin, cfg.barrier, state.dt,
-                                          context.recover)
-                 - np.einsum("ri,ri->r", n, u[j]))
+        drift = -np.einsum("ri,ri->r", n, u[j])                              # > 0: approaching
+        if not cfg.credit_retreat:
+            drift = np.maximum(drift, 0.0)
+        lower = barrier_rate_lower_bound(d - cfg.d_min - cfg.barrier.margin, cfg.barrier, state.dt,
+                                         context.recover) + drift
         self.present[rows] = d + (radii - context.human.radii)[j] < cfg.d_min
         A[rows, :NV] = grads
         lo[rows], self.relaxed[rows] = relax_to_reachable(lower, grads, state.v_prev, state.limits.a_max,

@@ -122,3 +122,34 @@ def test_gripper_is_exempt_inside_the_release_funnel_over_an_open_palm(arm):
 def test_bad_configuration_is_rejected():
     with pytest.raises(ValueError, match="points_per_sphere"):
         HumanClearance(4, HumanClearanceConfig(points_per_sphere=0))
+
+
+@pytest.mark.parametrize("credit", [False, True])
+def test_a_retreating_hand_does_not_license_the_arm_to_follow_it(arm, credit):
+    """A hand 1 cm inside the gripper's clearance backs away at 0.3 m/s while the policy
+    drives the TCP after it at 0.3 m/s.  While the pair is inside d_min, only with
+    ``credit_retreat`` does the arm close on the hand by its own motion (it chases at
+    up to 0.25 m/s); by default it backs off until the gap is restored."""
+    filt = clearance_only(arm, credit_retreat=credit)
+    q = arm.q_home.copy()
+    filt.reset(q)
+    away = np.array([0.0, -1.0, 0.0])
+    start = arm.tcp_pose(q).translation + 0.08 * away
+    inside = []
+    for k in range(40):
+        hand = start + 0.3 * away * k * DT
+        human = HumanPoints(np.array([hand]), np.array([0.02]), True, velocities=np.array([0.3 * away]))
+        q = filt.memory.q
+        out = filt.step(FilterInputs(cartesian_command(arm, q, 0.3 * away), np.concatenate([q, filt.memory.v]),
+                                     0.1, 0.1, human))
+        kin = filt.spheres.evaluate(q)
+        gaps = np.linalg.norm(kin.centres - hand, axis=1) - kin.radii - 0.02
+        i = int(np.argmin(gaps))
+        n = (kin.centres[i] - hand) / np.linalg.norm(kin.centres[i] - hand)
+        if gaps[i] < filt.config.human_clearance.d_min:
+            inside.append(-(n @ kin.jacobians[i] @ out.v))          # > 0: the arm moves at the hand
+    assert len(inside) > 5
+    if credit:
+        assert max(inside) > 0.1
+    else:
+        assert max(inside) < 0.005

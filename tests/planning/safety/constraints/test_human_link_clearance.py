@@ -81,3 +81,30 @@ def test_a_turning_shoulder_does_not_sweep_the_upper_arm_into_a_hand(arm, direct
             closest[on] = min(closest[on], probe.distances(out.q_next, human.points, human.radii)[0].min())
     assert closest[True] >= start - 1e-4                    # never closer than it started
     assert closest[False] < start - 5e-4                    # the spheres alone let it sweep in
+
+
+def test_a_point_moving_away_does_not_lower_the_box_rows(arm):
+    """The drift term counts only for an approaching point: one moving away leaves
+    a row's bound where a point moving sideways at the same speed (same anticipation,
+    no drift) leaves it, unless ``credit_retreat``; one approaching raises it."""
+    bounds = {}
+    for credit, kind in ((False, "away"), (False, "sideways"), (True, "away"), (False, "towards")):
+        filt = link_filter(arm, True)
+        filt.config.human_clearance.credit_retreat = credit
+        link = next(c for c in filt.row_constraints if isinstance(c, HumanLinkClearance))
+        q = arm.q_home.copy()
+        point = near_corner(link, q, UPPER_ARM, [0.9, -1, -1], 0.12)
+        d, n = link.distances(q, point[None], np.array([0.01]))
+        normal = n[UPPER_ARM, 0]                                     # from the box to the point
+        side = np.cross(normal, [0.0, 0.0, 1.0])
+        direction = {"away": normal, "towards": -normal, "sideways": side / np.linalg.norm(side)}[kind]
+        velocity = 0.5 * direction[None]
+        human = HumanPoints(point[None], np.array([0.01]), True, velocities=velocity)
+        memory = FilterMemory(q, np.zeros(6), 0.1, True, human_velocities=velocity)
+        state, context = filt.build_step(memory, FilterInputs(np.zeros(18), np.zeros(12), 0.1, 0.1, human,
+                                                              PalmState()), human, PalmState())
+        _, lo, _ = link.rows(state, context)
+        bounds[credit, kind] = lo[UPPER_ARM * link.config.points_per_box]
+    assert bounds[False, "away"] == pytest.approx(bounds[False, "sideways"], abs=0.01)
+    assert bounds[True, "away"] < bounds[False, "away"] - 0.3
+    assert bounds[False, "towards"] > bounds[False, "away"] + 0.1
