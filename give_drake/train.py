@@ -6,8 +6,9 @@
                                [--color-jitter J] [--set FIELD=JSON ...] [--quiet]
 
 Several ``--dataset`` folders train on their episodes end to end
-(``give_drake/datasets/dataset_union.py``).  Variants: baseline, vgp_keypoints, vgp_ray, give, give_adaptive (the inputs
-differ, the network does not; see give_drake/policy/flow/configuration_flow.py).
+(``give_drake/datasets/dataset_union.py``).  Variants: baseline, vgp_keypoints,
+vgp_ray, give, give_adaptive (the inputs differ, the network does not; see
+give_drake/policy/flow/configuration_flow.py).
 ``--set`` overrides a FlowPolicyConfig field, e.g. ``--set head_size=[48,64]``
 or ``--set tau_schedule='"beta"'``.  Rerunning with the same ``--out`` resumes
 from ``OUT/checkpoint.pt`` (to a larger ``--steps`` if given).  Everything goes
@@ -76,8 +77,7 @@ def main(argv=None) -> int:
     from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
     from give_drake.training.train_flow import TrainError, TrainOptions, check_options, train
 
-    dataset = args.dataset[0] if len(args.dataset) == 1 else args.dataset
-    opts = TrainOptions(dataset=dataset, out=args.out, variant=args.variant,
+    opts = TrainOptions(dataset=args.dataset, out=args.out, variant=args.variant,
                         steps=args.steps, device=args.device, batch_size=args.batch_size,
                         lr=args.lr, seed=args.seed, val_every=args.val_every,
                         checkpoint_every=args.val_every, threads=args.threads, quiet=args.quiet,

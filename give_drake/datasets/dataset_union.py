@@ -65,11 +65,6 @@ class DatasetUnion:
         part, e = self.locate(episode_index)
         return part.decode_video(e, key)
 
-    def summary(self) -> list[dict]:
-        """Per part: folder, episodes, frames (for a run's train.json)."""
-        return [{"dataset": str(p.root.resolve()), "episodes": p.num_episodes,
-                 "frames": p.num_frames} for p in self.parts]
-
     def _common_fps(self) -> float:
         first = self.parts[0]
         for part in self.parts[1:]:

@@ -395,11 +395,10 @@ def _jsonable(value):
 
 
 def _dataset_parts(reader) -> list[dict]:
-    """Folder, episodes and frames of each dataset trained on."""
-    if hasattr(reader, "summary"):
-        return reader.summary()
-    return [{"dataset": str(Path(reader.root).resolve()), "episodes": reader.num_episodes,
-             "frames": reader.num_frames}]
+    """Folder, episodes and frames of each dataset trained on (a union's ``parts``, or
+    the one reader)."""
+    return [{"dataset": str(Path(part.root).resolve()), "episodes": part.num_episodes,
+             "frames": part.num_frames} for part in getattr(reader, "parts", [reader])]
 
 
 def plot_curve(history: list[dict], path: Path, title: str) -> None:

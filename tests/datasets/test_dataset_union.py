@@ -32,7 +32,7 @@ def test_episodes_run_end_to_end_and_map_to_their_part(parts):
         np.testing.assert_array_equal(union.decode_video(e, WRIST), reader.decode_video(own, WRIST))
         assert union.episode_tasks(e) == reader.episode_tasks(own)
     assert union.fps == 10.0 and set(union.features) == set(near.features)
-    assert [p["episodes"] for p in union.summary()] == [2, 2]
+    assert [p.num_episodes for p in union.parts] == [2, 2]
     with pytest.raises(IndexError):
         union.locate(4)
 

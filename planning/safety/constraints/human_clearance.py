@@ -81,6 +81,12 @@ def anticipated_radii(state: StepState, context: StepContext) -> np.ndarray:
     return context.cache["anticipated_radii"]
 
 
+def approach_drift(rate: np.ndarray, config: HumanClearanceConfig) -> np.ndarray:
+    """The drift term of a human row, ``rate`` > 0 where the point approaches: taken
+    only where it does, unless ``credit_retreat`` (module docstring)."""
+    return rate if config.credit_retreat else np.maximum(rate, 0.0)
+
+
 def human_distances(state: StepState, context: StepContext) -> HumanDistances:
     """Sphere-to-human distances (to the anticipated human spheres), computed
     once per step and cached on the context."""
@@ -150,9 +156,7 @@ class HumanClearance(Constraint):
         self.present[rows] = d[use] + inflation[point_idx] < cfg.d_min
         n = hd.normals[sphere_idx, point_idx]                             # (rows, 3)
         grad = np.einsum("ri,rij->rj", n, state.spheres.jacobians[sphere_idx])
-        drift = np.einsum("ri,ri->r", n, context.human_velocities[point_idx])
-        if not cfg.credit_retreat:
-            drift = np.maximum(drift, 0.0)
+        drift = approach_drift(np.einsum("ri,ri->r", n, context.human_velocities[point_idx]), cfg)
         bounds = barrier_rate_lower_bound(d[use] - cfg.d_min - cfg.barrier.margin,
                                           cfg.barrier, state.dt, context.recover) + drift
         self._set_rows(state, context, rows, grad, bounds, A, lo)

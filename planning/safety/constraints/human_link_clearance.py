@@ -20,10 +20,10 @@ box towards p_j and the witness point w = p_j - (d + rho_j) n on the box,
 
 (``LinkBoxes.point_jacobian``: the velocity of the link's material point at w,
 the link's rotation included), and the barrier b = d - d_min - margin is kept
-as  -n^T J_X(w) v >= -alpha(b) + max(-n^T u_j, 0) (a point moving away does not
-let the box close on it: ``human_clearance``'s ``credit_retreat``).  Rows whose gradient is below
-MIN_GRADIENT (a point the joints can hardly move, e.g. on joint 1's axis) are
-left out.  ``present`` marks rows inside d_min without the anticipation, as in
+as  -n^T J_X(w) v >= -alpha(b) + max(-n^T u_j, 0) (a point moving away does
+not let the box close on it: ``human_clearance.approach_drift``).  Rows whose
+gradient is below MIN_GRADIENT (a point the joints can hardly move, e.g. on
+joint 1's axis) are left out.  ``present`` marks rows inside d_min without the anticipation, as in
 ``human_clearance``; the filter's least-shortfall QP softens these rows like the
 sphere rows (a slack per row, present contacts first).
 """
@@ -34,7 +34,7 @@ from planning.robot_model import ArmModel
 from planning.safety.barrier import barrier_rate_lower_bound, relax_to_reachable
 from planning.safety.config import HumanClearanceConfig, HumanLinkClearanceConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
-from planning.safety.constraints.human_clearance import anticipated_radii
+from planning.safety.constraints.human_clearance import anticipated_radii, approach_drift
 from planning.safety.geometry import BoxStack, spheres_boxes_clearance
 from planning.safety.link_boxes import LinkBoxes
 
@@ -86,9 +86,7 @@ class HumanLinkClearance(Constraint):
             return
         box, slot, j, d, n, grads = box[keep], slot[keep], j[keep], d[keep], n[keep], grads[keep]
         rows = box * per_box + slot
-        drift = -np.einsum("ri,ri->r", n, u[j])                              # > 0: approaching
-        if not cfg.credit_retreat:
-            drift = np.maximum(drift, 0.0)
+        drift = approach_drift(-np.einsum("ri,ri->r", n, u[j]), cfg)        # > 0: approaching
         lower = barrier_rate_lower_bound(d - cfg.d_min - cfg.barrier.margin, cfg.barrier, state.dt,
                                          context.recover) + drift
         self.present[rows] = d + (radii - context.human.radii)[j] < cfg.d_min
