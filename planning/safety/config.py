@@ -106,6 +106,17 @@ class OwnArmClearanceConfig:
 
 
 @dataclass
+class PinchGuardConfig:
+    """No closing of a gap between an arm link's box and the chest or head while
+    part of the person is in it (constraints/pinch_guard.py)."""
+
+    enabled: bool = True
+    frames: list[str] = field(default_factory=lambda: ["arm_link1", "arm_link2", "arm_link3", "arm_link4",
+                                                       "arm_link5", "arm_link6", "gripper_link"])
+    occupancy: float = 0.03                # m: a human sphere this near both boxes occupies the gap
+
+
+@dataclass
 class SpeedSeparationConfig:
     enabled: bool = True
     v_min: float = 0.05              # m/s at d = d_stop
@@ -175,6 +186,7 @@ class SafetyFilterConfig:
     table_clearance: TableClearanceConfig = field(default_factory=TableClearanceConfig)
     self_clearance: SelfClearanceConfig = field(default_factory=SelfClearanceConfig)
     own_arm_clearance: OwnArmClearanceConfig = field(default_factory=OwnArmClearanceConfig)
+    pinch_guard: PinchGuardConfig = field(default_factory=PinchGuardConfig)
     speed_separation: SpeedSeparationConfig = field(default_factory=SpeedSeparationConfig)
     gripper_interlock: GripperInterlockConfig = field(default_factory=GripperInterlockConfig)
     funnel: PalmFunnelConfig = field(default_factory=PalmFunnelConfig)

@@ -123,6 +123,7 @@ from planning.safety.constraints.joint_position_limit import (JointPositionLimit
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
 from planning.safety.constraints.human_link_clearance import HumanLinkClearance
 from planning.safety.constraints.own_arm_clearance import OwnArmClearance
+from planning.safety.constraints.pinch_guard import PinchGuard
 from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
 from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
 from planning.safety.constraints.table_clearance import TableClearance, TableClearanceConfig
@@ -143,7 +144,8 @@ SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of a barrier slack in the la
 PRESENT_CONTACT_PRIORITY = 10.0
 SOFTENED_CONSTRAINTS = ("human_clearance", "human_link_clearance")   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
-LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance")
+LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance",
+                                             "pinch_guard")
 # Its OSQP iteration budget, in multiples of the first passes' ``max_iter``: it is
 # the answer before a blind brake, and it runs only where the others failed (in
 # benign episodes: a carried fruit meeting a palm raised fast towards it).  Where
@@ -229,6 +231,7 @@ class SafetyFilter:
             (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
             (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
             (lambda: OwnArmClearance(arm, cfg.own_arm_clearance), cfg.own_arm_clearance.enabled),
+            (lambda: PinchGuard(arm, cfg.pinch_guard), cfg.pinch_guard.enabled),
             (lambda: SpeedSeparation(cfg.speed_separation), cfg.speed_separation.enabled))
         self.row_constraints = [make() for make, on in optional if on]
         self.constraints = self.box_constraints + self.row_constraints

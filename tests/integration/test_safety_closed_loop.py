@@ -80,3 +80,28 @@ def test_checker_catches_a_wrong_sphere_table(rig):
     r = run_with_filter(rig, CASES[0], spheres=misplaced_spheres())
     assert r["violations"]["human_contact_approaching"] > 0
     assert r["min_human_distance"] < 0.0
+
+
+# A NaN policy (the filter holds the arm) and a hand driven between the upper arm
+# and the chest: from the closed-loop bench (seed 13, fourth run), where the
+# least-shortfall fallback squeezed the hand against the chest at up to 1 kN.
+HAND_INTO_THE_ARMPIT = HostileCase("nan", [[0.731, -0.468, 0.862], [0.338, -0.15, 1.184], [0.43, -0.057, 0.961],
+                                           [0.886, -0.018, 0.92], [0.887, -0.592, 0.732]], 0.889, seed=16,
+                                   duration=2.2)
+
+
+def test_the_arm_does_not_clamp_a_hand_against_the_chest(rig):
+    """The pinch guard keeps the upper-arm/chest gap from closing on the hand;
+    without it the checker counts dozens of pinched approaching contacts, up to 1 kN."""
+    rig.use_filter()
+    guarded = rig.run(HAND_INTO_THE_ARMPIT)
+    config = dc.replace(rig._scenario.safety)
+    config.pinch_guard = dc.replace(config.pinch_guard, enabled=False)
+    unguarded = run_with_filter(rig, HAND_INTO_THE_ARMPIT, config=config)
+    assert unguarded["human_contact_approaching_pinched"] >= 20       # 57 on the development box
+    # One step is left (measured): the gap becomes occupied while the upper arm
+    # already closes it, and that step is the arm braking at its limit.
+    assert guarded["violations"]["human_contact_approaching"] <= 2
+    assert guarded["human_contact_approaching_at_braking_limit"] == guarded["violations"]["human_contact_approaching"]
+    assert guarded["max_approaching_contact_force"] < unguarded["max_approaching_contact_force"]
+    assert guarded["human_contact_fixed_body"] > 0          # the hand did reach the chest

@@ -23,7 +23,8 @@ def near_corner(probe, q, box, corner, gap):
 def link_filter(arm, on: bool) -> SafetyFilter:
     cfg = SafetyFilterConfig()
     cfg.human_link_clearance.enabled = on
-    for name in ("table_clearance", "self_clearance", "above_palm", "speed_separation", "own_arm_clearance"):
+    for name in ("table_clearance", "self_clearance", "above_palm", "speed_separation", "own_arm_clearance",
+                 "pinch_guard"):
         getattr(cfg, name).enabled = False
     return SafetyFilter(arm, cfg)
 
