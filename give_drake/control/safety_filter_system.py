@@ -41,15 +41,23 @@ from planning.safety import (FilterInputs, FilterMemory, HumanPoints, PalmState,
 
 @dc.dataclass
 class SafetyRecord:
-    """What the filter did over an episode: steps, steps per fallback QP, and per
-    safe-stop reason its step count and first time (s)."""
+    """What the filter did over an episode: steps, steps per fallback QP, per
+    safe-stop reason its step count and first time (s), and the steps in which
+    the gripper interlock held a release back (the TCP outside the release
+    funnel over an open palm) with the first such time (s)."""
 
     steps: int = 0
     fallback_steps: dict = dc.field(default_factory=dict)
     safe_stops: dict = dc.field(default_factory=dict)
+    release_blocked_steps: int = 0
+    first_release_blocked_time_s: float | None = None
 
     def add(self, diagnostics: SafetyDiagnostics, time: float) -> None:
         self.steps += 1
+        if diagnostics.gripper_blocked:
+            self.release_blocked_steps += 1
+            if self.first_release_blocked_time_s is None:
+                self.first_release_blocked_time_s = round(time, 3)
         if diagnostics.fallback:
             self.fallback_steps[diagnostics.fallback] = self.fallback_steps.get(diagnostics.fallback, 0) + 1
         reason = diagnostics.safe_stop_reason

@@ -71,6 +71,8 @@ def test_human_palm_and_delivering_ports_reach_the_filter(arm):
     assert diagnostics.holding and diagnostics.gripper_blocked               # not over the palm: no release
     assert diagnostics.separation < 0.3 and diagnostics.above_palm_branch != ""
     assert system.GetOutputPort("gripper_desired").Eval(context)[0] == pytest.approx(0.06)
+    record = system.record(context)                                          # the episode remembers it
+    assert record["release_blocked_steps"] >= 4 and record["first_release_blocked_time_s"] == pytest.approx(0.0, abs=0.011)
 
 
 def test_the_record_counts_safe_stops_with_their_reason_and_first_time(arm):
@@ -79,6 +81,7 @@ def test_the_record_counts_safe_stops_with_their_reason_and_first_time(arm):
     simulator.AdvanceTo(0.1)
     clean = system.record(context)
     assert clean["steps"] >= 10 and clean["safe_stops"] == {} and clean["fallback_steps"] == {}
+    assert clean["release_blocked_steps"] == 0 and clean["first_release_blocked_time_s"] is None
     system.GetInputPort("arm_command").FixValue(context, np.full(18, np.nan))
     simulator.AdvanceTo(0.2)
     stops = system.record(context)["safe_stops"]
