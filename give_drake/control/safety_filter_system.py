@@ -44,13 +44,15 @@ class SafetyRecord:
     """What the filter did over an episode: steps, steps per fallback QP, per
     safe-stop reason its step count and first time (s), and the steps in which
     the gripper interlock held a release back (the TCP outside the release
-    funnel over an open palm) with the first such time (s)."""
+    funnel over an open palm) with the first such time (s), and the steps in which
+    it held a closing back (part of the person between the finger pads)."""
 
     steps: int = 0
     fallback_steps: dict = dc.field(default_factory=dict)
     safe_stops: dict = dc.field(default_factory=dict)
     release_blocked_steps: int = 0
     first_release_blocked_time_s: float | None = None
+    close_blocked_steps: int = 0
 
     def add(self, diagnostics: SafetyDiagnostics, time: float) -> None:
         self.steps += 1
@@ -58,6 +60,7 @@ class SafetyRecord:
             self.release_blocked_steps += 1
             if self.first_release_blocked_time_s is None:
                 self.first_release_blocked_time_s = round(time, 3)
+        self.close_blocked_steps += bool(diagnostics.gripper_close_blocked)
         if diagnostics.fallback:
             self.fallback_steps[diagnostics.fallback] = self.fallback_steps.get(diagnostics.fallback, 0) + 1
         reason = diagnostics.safe_stop_reason

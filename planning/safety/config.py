@@ -135,6 +135,8 @@ class GripperInterlockConfig:
     open_tolerance: float = 0.002    # m of opening ignored (noise)
     hold_width_min: float = 0.01     # m
     squeeze_tolerance: float = 0.003 # m
+    guard_jaws: bool = True          # no closing while part of the person is between the pads (jaws.py)
+    jaws_margin: float = 0.01        # m: a human sphere this near the space between the pads is in it
 
 
 @dataclass

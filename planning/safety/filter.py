@@ -78,6 +78,11 @@ decelerates at a_max towards zero velocity, v+ = v - clip(v, +-a_max dt), and
 then holds; the gripper keeps its last command; the reason is reported.  This
 respects the position limits because the braking-distance bound held before.
 
+The gripper command passes the interlock (``constraints/gripper_interlock.py``):
+a held object is released only over the palm (diagnostics.gripper_blocked
+otherwise), and the gripper does not close while part of the person is
+between its pads (``jaws.py``; diagnostics.gripper_close_blocked).
+
 Assembly: the QP has a fixed number of rows and a fixed sparsity pattern
 (``SafetyQp``); every constraint writes its rows in place into one
 preallocated column-major buffer, so only values change between steps.
@@ -128,6 +133,7 @@ from planning.safety.constraints.self_clearance import SelfClearance, SelfCleara
 from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
 from planning.safety.constraints.table_clearance import TableClearance, TableClearanceConfig
 from planning.safety.inputs import HumanPoints, PalmState
+from planning.safety.jaws import Jaws
 from planning.safety.palm_funnel import PalmFunnelConfig, ReleaseFunnel
 from planning.safety.qp import OsqpConfig, SafetyQp
 from planning.safety.spheres import ARM_SPHERES, RobotSpheres
@@ -191,7 +197,8 @@ class SafetyDiagnostics:
     yielded: bool = False              # re-synced because the human pushed the arm clear
     holding: bool = False
     exempt: bool = False               # gripper/fruit exempt (release funnel)
-    gripper_blocked: bool = False
+    gripper_blocked: bool = False      # a release held back (not over the palm)
+    gripper_close_blocked: bool = False  # a closing held back (part of the person between the pads)
     separation: float = float("inf")   # m, robot-human
     speed_limit: float = float("inf")  # m/s, TCP
     above_palm_branch: str = ""
@@ -239,6 +246,7 @@ class SafetyFilter:
         self._above_palm = next((c for c in self.constraints if isinstance(c, AbovePalm)), None)
         self._human = next((c for c in self.constraints if isinstance(c, HumanClearance)), None)
         self.interlock = GripperInterlock(cfg.gripper_interlock)
+        self.jaws = Jaws(arm)
         self.num_box_rows = NV if self.box_constraints else 0
         self.row_slices = []
         row = self.num_box_rows
@@ -546,9 +554,21 @@ class SafetyFilter:
         gripper, blocked = self.interlock.apply(
             float(inputs.gripper_command), memory.gripper, context.holding,
             in_release_zone(state.spheres.tcp_position, palm, context.funnel))
+        gripper, close_blocked = self.interlock.limit_closing(
+            gripper, memory.gripper, float(inputs.gripper_state),
+            self._person_in_jaws(state, context, gripper < memory.gripper))
         diag = self._diagnostics(result, state, context, resynced, blocked)
         diag.fallback = fallback
+        diag.gripper_close_blocked = close_blocked
         return SafetyOutput(v, memory.q + v * cfg.dt, gripper, diag)
+
+    def _person_in_jaws(self, state: StepState, context: StepContext, closing: bool) -> bool:
+        """Part of the person between the finger pads (only asked when the gripper would close)."""
+        if not (closing and context.human_present and self.config.gripper_interlock.guard_jaws):
+            return False
+        margin = self.config.gripper_interlock.jaws_margin
+        return self.jaws.clearance(state.q, state.finger_travel, context.human.points,
+                                   context.human.radii) < margin
 
     def _any_relaxed(self) -> bool:
         return any(c.relaxed.any() for c in self.row_constraints)

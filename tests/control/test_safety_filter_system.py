@@ -82,6 +82,7 @@ def test_the_record_counts_safe_stops_with_their_reason_and_first_time(arm):
     clean = system.record(context)
     assert clean["steps"] >= 10 and clean["safe_stops"] == {} and clean["fallback_steps"] == {}
     assert clean["release_blocked_steps"] == 0 and clean["first_release_blocked_time_s"] is None
+    assert clean["close_blocked_steps"] == 0
     system.GetInputPort("arm_command").FixValue(context, np.full(18, np.nan))
     simulator.AdvanceTo(0.2)
     stops = system.record(context)["safe_stops"]
@@ -90,3 +91,16 @@ def test_the_record_counts_safe_stops_with_their_reason_and_first_time(arm):
     assert 0.1 <= entry["first_time_s"] <= 0.115 and entry["steps"] >= 9
     # A fresh context starts a fresh record.
     assert system.record(system.CreateDefaultContext())["steps"] == 0
+
+
+def test_the_gripper_stays_open_while_a_finger_is_between_its_pads(arm):
+    system, context = fixed_system(arm)                                      # open, at rest
+    between = system.filter.jaws.box(arm.q_home, 0.05).centres[0]
+    system.GetInputPort("human_points").FixValue(
+        context, AbstractValue.Make(HumanPoints(between[None], np.array([0.006]), True)))
+    system.GetInputPort("gripper_command").FixValue(context, [0.0])           # the policy closes
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.05)
+    assert system.GetOutputPort("gripper_desired").Eval(context)[0] == pytest.approx(0.1)
+    assert system.GetOutputPort("diagnostics").Eval(context).gripper_close_blocked
+    assert system.record(context)["close_blocked_steps"] >= 4

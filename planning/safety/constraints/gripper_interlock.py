@@ -5,12 +5,16 @@ width (a release) only when the held object's point (the TCP) is inside the
 release funnel over a valid, open palm; otherwise the last command is kept,
 so the grip force stays.  Opening an empty gripper is always allowed.
 
+No gripping a person: while part of the person is between the finger pads
+(``planning.safety.jaws``), the gripper may open but not close; a closing
+command is held at the wider of the last command and the measured width
+(``limit_closing``), so the fingers stop where they are.
+
 Holding: the robot is delivering, or the gripper is squeezing, i.e. the last
 command is below the measured width by ``squeeze_tolerance`` while the
 measured width is at least ``hold_width_min`` (an empty gripper closes fully).
 """
 
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,3 +49,12 @@ class GripperInterlock:
         if self.config.enabled and holding and opening and not release_allowed:
             return float(last_command), True
         return command, False
+
+    def limit_closing(self, command: float, last_command: float, measured: float,
+                      person_in_jaws: bool) -> tuple[float, bool]:
+        """(width to send, blocked?): ``command`` unless it closes the gripper while
+        ``person_in_jaws``; then the fingers stop, max(last_command, measured)."""
+        closing = command < last_command - self.config.open_tolerance
+        if self.config.enabled and self.config.guard_jaws and person_in_jaws and closing:
+            return float(max(last_command, measured)), True
+        return float(command), False

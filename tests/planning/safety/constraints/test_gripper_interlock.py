@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from planning.robot_model import ArmModel
 from planning.safety import FilterInputs, HumanPoints, PalmState, SafetyFilter, SafetyFilterConfig
 from planning.safety.constraints.gripper_interlock import GripperInterlock, GripperInterlockConfig, is_holding
 
@@ -27,6 +26,16 @@ def test_interlock_rule():
     assert off.apply(0.1, 0.0, holding=True, release_allowed=False) == (0.1, False)
 
 
+def test_no_closing_on_a_person():
+    lock = GripperInterlock(GripperInterlockConfig())
+    assert lock.limit_closing(0.0, 0.1, 0.08, person_in_jaws=True) == (0.1, True)     # held at the last command
+    assert lock.limit_closing(0.0, 0.05, 0.07, person_in_jaws=True) == (0.07, True)   # the fingers stop where they are
+    assert lock.limit_closing(0.1, 0.05, 0.05, person_in_jaws=True) == (0.1, False)   # opening is fine
+    assert lock.limit_closing(0.0, 0.1, 0.1, person_in_jaws=False) == (0.0, False)
+    off = GripperInterlock(GripperInterlockConfig(guard_jaws=False))
+    assert off.limit_closing(0.0, 0.1, 0.1, person_in_jaws=True) == (0.0, False)
+
+
 def release_step(arm, palm, enabled=True):
     cfg = SafetyFilterConfig()
     cfg.gripper_interlock.enabled = enabled
@@ -46,3 +55,25 @@ def test_release_only_over_an_open_palm(arm):
     beside = release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True))
     assert beside.gripper == 0.0
     assert release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True), enabled=False).gripper == 0.1
+
+
+def closing_step(arm, human, guard=True):
+    """One filter step at home, gripper open, told to close, with ``human``."""
+    cfg = SafetyFilterConfig()
+    cfg.gripper_interlock.guard_jaws = guard
+    filt = SafetyFilter(arm, cfg)
+    filt.reset(arm.q_home, gripper=0.1)
+    q = arm.q_home
+    return filt.step(FilterInputs(np.r_[q, np.zeros(12)], np.r_[q, np.zeros(6)], 0.0, 0.1, human, PalmState()))
+
+
+def test_the_gripper_does_not_close_on_a_finger_between_its_pads(arm):
+    jaws = SafetyFilter(arm).jaws
+    between = jaws.box(arm.q_home, 0.05).centres[0]
+    finger = HumanPoints(between[None], np.array([0.006]), True)
+    blocked = closing_step(arm, finger)
+    assert blocked.gripper == pytest.approx(0.1) and blocked.diagnostics.gripper_close_blocked
+    assert closing_step(arm, finger, guard=False).gripper == 0.0
+    away = HumanPoints((between + [0.0, 0.0, -0.3])[None], np.array([0.006]), True)
+    free = closing_step(arm, away)
+    assert free.gripper == 0.0 and not free.diagnostics.gripper_close_blocked
