@@ -36,14 +36,21 @@ def test_no_closing_on_a_person():
     assert off.limit_closing(0.0, 0.1, 0.1, person_in_jaws=True) == (0.0, False)
 
 
-def release_step(arm, palm, enabled=True):
+def gripper_step(arm, last, command, measured, human=None, palm=None, delivering=0.0, **interlock):
+    """One filter step at home (gripper last commanded ``last``) asked for ``command``,
+    the interlock configured by ``interlock`` (GripperInterlockConfig fields)."""
     cfg = SafetyFilterConfig()
-    cfg.gripper_interlock.enabled = enabled
+    for name, value in interlock.items():
+        setattr(cfg.gripper_interlock, name, value)
     filt = SafetyFilter(arm, cfg)
-    filt.reset(arm.q_home, gripper=0.0)
+    filt.reset(arm.q_home, gripper=last)
     q = arm.q_home
-    return filt.step(FilterInputs(np.r_[q, np.zeros(12)], np.r_[q, np.zeros(6)], 0.1, 0.06,
-                                  HumanPoints(), palm, 1.0))
+    return filt.step(FilterInputs(np.r_[q, np.zeros(12)], np.r_[q, np.zeros(6)], command, measured,
+                                  human or HumanPoints(), palm or PalmState(), delivering))
+
+
+def release_step(arm, palm, enabled=True):
+    return gripper_step(arm, 0.0, 0.1, 0.06, palm=palm, delivering=1.0, enabled=enabled)
 
 
 def test_release_only_over_an_open_palm(arm):
@@ -59,12 +66,7 @@ def test_release_only_over_an_open_palm(arm):
 
 def closing_step(arm, human, guard=True):
     """One filter step at home, gripper open, told to close, with ``human``."""
-    cfg = SafetyFilterConfig()
-    cfg.gripper_interlock.guard_jaws = guard
-    filt = SafetyFilter(arm, cfg)
-    filt.reset(arm.q_home, gripper=0.1)
-    q = arm.q_home
-    return filt.step(FilterInputs(np.r_[q, np.zeros(12)], np.r_[q, np.zeros(6)], 0.0, 0.1, human, PalmState()))
+    return gripper_step(arm, 0.1, 0.0, 0.1, human=human, guard_jaws=guard)
 
 
 def test_the_gripper_does_not_close_on_a_finger_between_its_pads(arm):
