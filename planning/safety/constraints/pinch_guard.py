@@ -69,12 +69,18 @@ class PinchGuard(Constraint):
         super().__init__(len(self.links) * n_bodies)
         self.occupied = np.zeros(self.num_rows, dtype=bool)
 
-    def occupied_pairs(self, poses, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    def near_body(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(C, N) bool: human sphere n is within ``occupancy`` of body box c (fixed:
+        no kinematics, so a person away from the chest costs one distance query)."""
+        return spheres_boxes_clearance(points, radii, self.bodies)[0] < self.config.occupancy
+
+    def occupied_pairs(self, poses, points: np.ndarray, radii: np.ndarray,
+                       near_body: np.ndarray | None = None) -> np.ndarray:
         """(B, C) bool: some human sphere is within ``occupancy`` of link box b and body box c."""
         rotations, centres = poses
-        occ = self.config.occupancy
-        near_link = spheres_boxes_clearance(points, radii, BoxStack(centres, rotations, self.links.half_sizes))[0] < occ
-        near_body = spheres_boxes_clearance(points, radii, self.bodies)[0] < occ
+        near_body = self.near_body(points, radii) if near_body is None else near_body
+        near_link = spheres_boxes_clearance(points, radii, BoxStack(centres, rotations, self.links.half_sizes))[0]
+        near_link = near_link < self.config.occupancy
         return (near_link[:, None, :] & near_body[None, :, :]).any(axis=2)
 
     def gap(self, poses, link: int, body: int) -> tuple[float, np.ndarray, np.ndarray]:
@@ -96,8 +102,13 @@ class PinchGuard(Constraint):
         self.occupied = np.zeros(self.num_rows, dtype=bool)
         if not context.human_present:
             return
+        points, radii = context.human.points, context.human.radii
+        near_body = self.near_body(points, radii)
+        if not near_body.any():
+            return
+        keep = near_body.any(axis=0)                    # only the spheres at the body can occupy a gap
         poses = self.links.poses(np.asarray(state.q, dtype=float), state.finger_travel)
-        links, bodies = np.nonzero(self.occupied_pairs(poses, context.human.points, context.human.radii))
+        links, bodies = np.nonzero(self.occupied_pairs(poses, points[keep], radii[keep], near_body[:, keep]))
         if not len(links):
             return
         grads = np.zeros((len(links), NV))
