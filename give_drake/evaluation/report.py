@@ -385,6 +385,37 @@ def failure_flag_table(records: list[dict]) -> str:
     return markdown_table(["Method"] + flag_names, rows)
 
 
+DROP_PLACES = ("before the palm", "over the palm, never released", "after a release")
+
+
+def drop_place(record: dict) -> str | None:
+    """Where a dropped fruit fell: before the React stage (in transit), after it
+    with the gripper never opened (the policy hovered over the open palm), or
+    after a release; None without a drop."""
+    metrics = metrics_of(record)
+    if not (metrics.get("flags") or {}).get("drop"):
+        return None
+    events = metrics.get("events") or {}
+    if events.get("release_time") is not None:
+        return DROP_PLACES[2]
+    return DROP_PLACES[1] if events.get("react_time") is not None else DROP_PLACES[0]
+
+
+def drop_table(records: list[dict]) -> str:
+    """Drops per place (``drop_place``) and the episodes whose filter held a
+    release back (the TCP outside the release funnel), per method (k/N; "-" for
+    records from before the filter counted it)."""
+    rows = []
+    for method, group in group_by(records, method_of).items():
+        places = [drop_place(r) for r in group]
+        blocked = [(r.get("safety") or {}).get("release_blocked_steps") for r in group]
+        held = (f"{sum(1 for b in blocked if b)}/{len(group)}"
+                if any(b is not None for b in blocked) else "-")
+        rows.append([method] + [f"{places.count(p)}/{len(group)}" for p in DROP_PLACES] + [held])
+    return markdown_table(["Method"] + [f"drop {p}" for p in DROP_PLACES]
+                          + ["a release held back by the interlock"], rows)
+
+
 def throughput_table(runs: list[dict]) -> str:
     """One row per evaluate invocation: episodes/hour and scaling efficiency.
 
@@ -527,6 +558,7 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
     section("Outcome (success, or the earliest failure flag)", "flags", first_failure_table)
     section("Where failures come from (first broken link of the GIVE pathway)", "flags",
             failure_cause_table)
+    section("Where the fruit was dropped", "flags", drop_table)
     parts.extend(["", "## Sweep throughput", "", throughput_table(runs or []), "",
                   "Plots: staged_success.png, identify_by_participant.png.", ""])
     return "\n".join(parts)

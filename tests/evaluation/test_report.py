@@ -192,6 +192,22 @@ def test_failure_flag_table_counts_raised_flags():
     assert "| expert | 0/3 | 1/3 | 1/3 |" in table
 
 
+def test_drop_table_says_where_the_fruit_fell():
+    def dropped(react=None, release=None, blocked=0):
+        record = make_record(stages=(True, True, react is not None, False), flags={"drop": True})
+        record["metrics"]["events"] = {"react_time": react, "release_time": release}
+        record["safety"] = {"release_blocked_steps": blocked}
+        return record
+    records = [dropped(), dropped(react=11.0), dropped(react=11.0, blocked=3), dropped(react=11.0, release=14.0),
+               make_record()]
+    assert [report.drop_place(r) for r in records] == ["before the palm", "over the palm, never released",
+                                                      "over the palm, never released", "after a release", None]
+    table = report.drop_table(records)
+    assert "| expert | 1/5 | 2/5 | 1/5 | 1/5 |" in table
+    assert "Where the fruit was dropped" in report.report_markdown(records)
+    assert report.drop_table([make_record()]).splitlines()[-1].endswith("| 0/1 | - |")   # no safety record: not measured
+
+
 def test_throughput_table_scaling_efficiency():
     runs = [{"executor": "local", "workers": 2, "episodes_run": 10, "wall_s": 100.0,
              "episodes_per_hour": 360.0, "serial_episodes_per_hour_estimate": 200.0},
