@@ -93,7 +93,7 @@ class PinchGuard(Constraint):
         normal = np.asarray(result.normal, dtype=float)
         norm = np.linalg.norm(normal)
         if not np.isfinite(norm) or norm < 1e-12:          # degenerate: along the centre line
-            normal, norm = centres[link] - self.bodies.centres[body], 1.0
+            normal = centres[link] - self.bodies.centres[body]
             norm = np.linalg.norm(normal) or 1.0
         return float(result.min_distance), np.asarray(result.getNearestPoint2(), dtype=float), normal / norm
 
