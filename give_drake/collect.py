@@ -4,7 +4,7 @@
                                  [--scenario FILE | --suite FILE] [--workers K] [--fps 10]
                                  [--duration D] [--tail S | --full-duration] [--keep-all]
                                  [--max-attempts M] [--instruction phase|sip]
-                                 [--perception oracle|learned|mediapipe]
+                                 [--perception oracle|learned|mediapipe] [--execution-noise STD]
 
 The paper's 270 demonstrations, one command (both settings, the three locations
 and fruits, the seen participant; about 2-3 CPU-minutes per episode):
@@ -63,13 +63,16 @@ def parse_args(argv=None) -> CollectOptions:
                    help="phase (true gesture, per phase) or sip (the diagram's SIP output)")
     p.add_argument("--perception", default="",
                    help="override the scenario's perception backend (oracle, learned, mediapipe)")
+    p.add_argument("--execution-noise", type=float, default=0.0, metavar="STD",
+                   help="DART noise: m per axis on the expert's executed TCP while delivering; "
+                        "the dataset records the unperturbed action (default: off)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     opts = CollectOptions(episodes=a.episodes, out=a.out, seed=a.seed, scenario=a.scenario,
                           suite=a.suite, workers=a.workers, fps=a.fps, duration=a.duration,
                           tail=-1.0 if a.full_duration else a.tail, keep_all=a.keep_all,
                           max_attempts=a.max_attempts, instruction=a.instruction,
-                          perception=a.perception, quiet=a.quiet)
+                          perception=a.perception, execution_noise=a.execution_noise, quiet=a.quiet)
     if not a.full_duration and a.tail < 0:
         p.error(f"--tail must be >= 0 seconds, got {a.tail} (use --full-duration)")
     return opts

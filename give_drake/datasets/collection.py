@@ -281,7 +281,8 @@ class FrameSampler:
         pose = self.arm.tcp_pose(before["arm_q"])
         gripper_command = float(self._sub(self.smoother, "gripper_command", context)[0])
         hold = flat_pose(pose.translation, pose.rotation, gripper_command)
-        chunk = self._sub(self.policy, "action_chunk", context)
+        # The expert's intended chunk: with execution noise (DART) the executed one differs.
+        chunk = getattr(self.policy.backend, "intended_chunk", None) or self._sub(self.policy, "action_chunk", context)
         joints = np.concatenate([self._sub(self.safety, "arm_desired_state", context)[:6],
                                  self._sub(self.safety, "gripper_desired", context)])
         stage = getattr(self.policy.backend, "stage", None)
@@ -334,6 +335,8 @@ def episode_scenario(job: dict):
     scenario.perception.update_period = 1.0 / fps
     if job["perception"]:
         scenario.perception.backend = job["perception"]
+    if job.get("execution_noise"):
+        scenario.expert.execution_noise.std = job["execution_noise"]
     return scenario
 
 
@@ -481,6 +484,7 @@ class CollectOptions:
     max_attempts: int = 0                 # 0 = max(2 N, N + 10)
     instruction: str = "phase"
     perception: str = ""                  # "" = the scenario's backend
+    execution_noise: float = 0.0          # m: DART noise on the expert's executed TCP (execution_noise.py)
     quiet: bool = False                   # no progress bar
 
     @property
@@ -492,7 +496,8 @@ class CollectOptions:
         return {"seed": self.seed, "fps": self.fps, "duration": self.duration, "tail": self.tail,
                 "keep_all": self.keep_all, "instruction": self.instruction,
                 "perception": self.perception, "video": dc.asdict(VideoSettings()),
-                "conditions": conditions}
+                "conditions": conditions} | (
+                    {"execution_noise": self.execution_noise} if self.execution_noise else {})
 
 
 def check_options(opts: CollectOptions) -> None:
@@ -500,6 +505,8 @@ def check_options(opts: CollectOptions) -> None:
         raise CollectError(f"--episodes must be >= 1, got {opts.episodes}")
     if opts.workers < 1:
         raise CollectError(f"--workers must be >= 1, got {opts.workers}")
+    if not (np.isfinite(opts.execution_noise) and 0.0 <= opts.execution_noise <= 0.05):
+        raise CollectError(f"--execution-noise must be in [0, 0.05] m, got {opts.execution_noise}")
     if not (np.isfinite(opts.fps) and opts.fps > 0):
         raise CollectError(f"--fps must be a positive number, got {opts.fps}")
     if not np.isfinite(opts.duration) or opts.duration < 0:
@@ -711,7 +718,7 @@ def _job(opts: CollectOptions, conditions, features, attempt: int, staging: Path
     return {"attempt": attempt, "trial": trial, "trial_key": TrialSpec(**trial).key(),
             "duration": opts.duration, "fps": opts.fps, "tail": opts.tail,
             "keep_all": opts.keep_all, "instruction": opts.instruction,
-            "perception": opts.perception, "features": features,
+            "perception": opts.perception, "execution_noise": opts.execution_noise, "features": features,
             "video": dc.asdict(VideoSettings()), "staging": str(staging / f"attempt_{attempt:06d}")}
 
 

@@ -43,6 +43,16 @@ class PolicyConfig:
 
 
 @dc.dataclass
+class ExecutionNoiseConfig:
+    """DART noise on the expert's executed TCP positions while collecting
+    (``execution_noise.py``); the dataset records the unperturbed action."""
+    std: float = 0.0                   # m per axis at each knot; 0 = off
+    period: float = 0.5                # s between knots (and the ramp-in)
+    limit: float = 0.03                # m per axis at most
+    stages: list[str] = dc.field(default_factory=lambda: ["deliver"])   # ExpertStage names
+
+
+@dc.dataclass
 class ExpertConfig:
     decision_delay: float = 1.0        # s of stable pointing before moving (SIP's 1.0 s)
     reaction_delay: float = 0.3        # s after the palm opens
@@ -73,6 +83,7 @@ class ExpertConfig:
     # about its axis): held along the pitched gripper they would touch the
     # fingers with one end first and roll off the palm sideways.
     across_palm_objects: list[str] = dc.field(default_factory=lambda: ["carrot"])
+    execution_noise: ExecutionNoiseConfig = dc.field(default_factory=ExecutionNoiseConfig)
 
 
 @dc.dataclass

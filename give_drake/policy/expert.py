@@ -41,6 +41,7 @@ from __future__ import annotations
 from enum import IntEnum
 
 from give_drake.policy.config import ExpertConfig, PolicyConfig
+from give_drake.policy.execution_noise import ExecutionNoise
 from give_drake.policy.motion_planner import (FRUIT_HALF_SIZES, GRASP_ROTATION,  # noqa: F401
                                               HANDOVER_ROTATION, MotionPlanner)
 from give_drake.station.human_actor import HumanPhase
@@ -60,16 +61,20 @@ class ExpertBackend(MotionPlanner):
 
     def __init__(self, scenario, policy: PolicyConfig, config: ExpertConfig | None = None):
         super().__init__(scenario, policy, config)
+        self.noise = ExecutionNoise(self.config.execution_noise, int(scenario.random_seed))
 
     def reset(self) -> None:
         super().reset()
         self.stage = ExpertStage.WAIT
+        self._stage_since = 0.0
+        self.intended_chunk: ActionChunk | None = None   # what the dataset records (execution_noise.py)
         self._pointing_since: float | None = None
         self._palm_since: float | None = None
 
     # --- decisions -------------------------------------------------------------
     def act(self, obs) -> ActionChunk:
         phase = HumanPhase(int(obs.human_phase or 0))
+        stage_before = self.stage
         self.advance_clock(obs)
         if self.stage == ExpertStage.WAIT and self._stable(phase == HumanPhase.POINTING,
                                                             obs.time, "_pointing_since",
@@ -85,7 +90,17 @@ class ExpertBackend(MotionPlanner):
             self.stage = ExpertStage.DELIVER
         elif self.stage == ExpertStage.DELIVER and self.plan_finished:
             self.stage = ExpertStage.DONE
-        return self.chunk(obs.time)
+        return self.executed(self.chunk(obs.time), stage_before, obs.time)
+
+    def executed(self, chunk: ActionChunk, stage_before: "ExpertStage", t: float) -> ActionChunk:
+        """The chunk to execute: ``chunk`` itself (kept as ``intended_chunk``), with
+        the execution noise added in its stages."""
+        if self.stage != stage_before:
+            self._stage_since = t
+        self.intended_chunk = chunk
+        if not self.noise.applies_to(self.stage.name):
+            return chunk
+        return self.noise.perturb(chunk, self._stage_since)
 
     def _stable(self, condition: bool, t: float, attr: str, delay: float) -> bool:
         if not condition:

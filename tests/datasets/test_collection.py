@@ -339,6 +339,18 @@ def test_options_default_attempt_limit():
     assert CollectOptions(episodes=2, out=None).attempt_limit == 12
 
 
+def test_execution_noise_reaches_the_expert_and_must_stay_small(capsys):
+    job = {"trial": {"setting": 1, "target": "peach", "location": "A", "participant": "seen",
+                     "policy": "expert", "seed": 3}, "duration": 0.0, "fps": 10.0, "perception": "",
+           "execution_noise": 0.015}
+    assert collection.episode_scenario(job).expert.execution_noise.std == 0.015
+    assert collection.episode_scenario({**job, "execution_noise": 0.0}).expert.execution_noise.std == 0.0
+    assert "execution_noise" not in CollectOptions(episodes=1, out=None).recorded_config([])
+    assert CollectOptions(episodes=1, out=None, execution_noise=0.01).recorded_config([])["execution_noise"] == 0.01
+    assert collect.main(["--episodes", "1", "--out", "unused", "--execution-noise", "0.2"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --execution-noise must be in [0, 0.05] m, got 0.2"
+
+
 def test_hand_records_redraw_the_overlay_and_both_texts_are_kept(dataset):
     from give_drake.common.paths import DEFAULT_SCENARIO
     from give_drake.datasets.collection import (HAND_CONFIDENCE, HAND_KEYPOINTS, HAND_PRESENT,

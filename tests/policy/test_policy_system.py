@@ -134,3 +134,25 @@ def test_expert_waits_for_stable_pointing_then_plans_from_the_tcp(scenario_and_p
     np.testing.assert_allclose(chunk.tcp_positions[0], arm.tcp_pose(arm.q_home).translation,
                                atol=1e-6)
     assert chunk.gripper[0] == pytest.approx(0.1)
+
+
+def test_the_expert_perturbs_only_what_it_executes_while_delivering(scenario_and_plant):
+    """With execution noise (DART) the expert executes an offset chunk while
+    delivering and keeps the plan's own chunk as ``intended_chunk`` (what
+    ``collect`` records); in the other stages both are the plan's."""
+    import dataclasses as dc
+    from give_drake.policy.config import ExecutionNoiseConfig, ExpertConfig
+    scenario, _ = scenario_and_plant
+    expert = ExpertBackend(scenario, PolicyConfig(), dc.replace(
+        ExpertConfig(), execution_noise=ExecutionNoiseConfig(std=0.02)))
+    plan = ActionChunk(1.0, 0.1, np.tile([0.5, -0.3, 1.0], (16, 1)), np.tile(np.eye(3), (16, 1, 1)), np.zeros(16))
+    expert.stage = ExpertStage.GRASP
+    assert expert.executed(plan, ExpertStage.WAIT, 1.0) is plan and expert.intended_chunk is plan
+    expert.stage = ExpertStage.DELIVER
+    moved = expert.executed(plan, ExpertStage.HOLD, 1.0)                  # the stage starts at 1.0 s
+    later = dc.replace(plan, start_time=2.0)
+    moved_later = expert.executed(later, ExpertStage.DELIVER, 2.0)
+    assert expert.intended_chunk is later
+    assert moved.tcp_positions[0] == pytest.approx(plan.tcp_positions[0])   # ramps in from the stage start
+    assert np.abs(moved_later.tcp_positions - later.tcp_positions).max() > 1e-3
+    assert moved_later.gripper == pytest.approx(later.gripper)
