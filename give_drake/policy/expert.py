@@ -92,6 +92,13 @@ class ExpertBackend(MotionPlanner):
             self.stage = ExpertStage.DONE
         return self.executed(self.chunk(obs.time), stage_before, obs.time)
 
+    def measured_tcp(self, obs):
+        """The measured TCP less the execution noise of the stage that was executing."""
+        actual = super().measured_tcp(obs)
+        if not self.noise.applies_to(self.stage.name):
+            return actual
+        return actual - self.noise.offsets([obs.time], self._stage_since)[0]
+
     def executed(self, chunk: ActionChunk, stage_before: "ExpertStage", t: float) -> ActionChunk:
         """The chunk to execute: ``chunk`` itself (kept as ``intended_chunk``), with
         the execution noise added in its stages."""

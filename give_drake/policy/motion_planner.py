@@ -175,7 +175,7 @@ class MotionPlanner:
         if self.timeline is None or dt <= 0:
             return
         c = self.config
-        actual = self.arm.tcp_pose(obs.arm_q).translation
+        actual = self.measured_tcp(obs)
         start = self._clock
         candidates = np.minimum(start + np.linspace(0.0, self._rate * dt, 11), self.hold_at)
         errors = np.array([np.linalg.norm(
@@ -186,6 +186,11 @@ class MotionPlanner:
         else:
             self._clock = float(candidates[errors <= errors.min() + 0.005][-1])
             self._rate = max(c.min_rate, (self._clock - start) / dt)
+
+    def measured_tcp(self, obs) -> np.ndarray:
+        """The TCP position the plan's clock compares with the plan (the expert
+        takes away the execution noise it added: that is not lag)."""
+        return self.arm.tcp_pose(obs.arm_q).translation
 
     # --- plans -----------------------------------------------------------------
     def plan_grasp(self, obs) -> Timeline:

@@ -156,3 +156,10 @@ def test_the_expert_perturbs_only_what_it_executes_while_delivering(scenario_and
     assert moved.tcp_positions[0] == pytest.approx(plan.tcp_positions[0])   # ramps in from the stage start
     assert np.abs(moved_later.tcp_positions - later.tcp_positions).max() > 1e-3
     assert moved_later.gripper == pytest.approx(later.gripper)
+    # The plan's clock compares the plan with the TCP less the offset it executed: not lag.
+    from give_drake.policy.policy_system import PolicyObservation
+    obs = PolicyObservation(time=2.0, arm_q=ArmModel("right").q_home, arm_v=np.zeros(6))
+    shift = expert.noise.offsets([2.0], 1.0)[0]
+    assert np.abs(shift).max() > 1e-3
+    assert expert.measured_tcp(obs) == pytest.approx(ArmModel("right").tcp_pose(obs.arm_q).translation - shift)
+
