@@ -12,6 +12,7 @@ Used by ``own_arm_clearance`` (box against box) and ``human_link_clearance``
 (box against the human's spheres).
 """
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -67,3 +68,19 @@ class LinkBoxes:
         jac = np.array([cache[f] for f in frames])                               # (R, 6, 6)
         r = points - np.array([self.data.oMf[f].translation for f in frames])    # (R, 3)
         return jac[:, :3] - np.cross(r[:, :, None], jac[:, 3:], axis=1)         # [r]_x J_ang, column by column
+
+
+def exact_box_distance(functor, pose_1, pose_2, request, centre_1, centre_2):
+    """coal's distance between two boxes (``functor`` = coal.ComputeDistance(box_1, box_2),
+    poses coal.Transform3s): (distance, nearest point on box 1, on box 2, unit normal from
+    box 1 towards box 2); a degenerate normal falls back to the centre line."""
+    result = coal.DistanceResult()
+    functor(pose_1, pose_2, request, result)
+    normal = np.asarray(result.normal, dtype=float)
+    norm = np.linalg.norm(normal)
+    if not np.isfinite(norm) or norm < 1e-12:
+        normal = np.asarray(centre_2, dtype=float) - np.asarray(centre_1, dtype=float)
+        norm = np.linalg.norm(normal) or 1.0
+    return (float(result.min_distance), np.asarray(result.getNearestPoint1(), dtype=float),
+            np.asarray(result.getNearestPoint2(), dtype=float), normal / norm)
+

@@ -41,7 +41,7 @@ from planning.robot_model import ArmModel
 from planning.safety.barrier import barrier_rate_lower_bound, relax_to_reachable
 from planning.safety.config import OwnArmClearanceConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
-from planning.safety.link_boxes import LinkBoxes
+from planning.safety.link_boxes import LinkBoxes, exact_box_distance
 from planning.safety.sphere_cover import CollisionBox
 
 # Box frames: the pads are expressed in the gripper frame (``urdf_collision_boxes``).
@@ -99,16 +99,10 @@ class OwnArmClearance(Constraint):
         normal points from the proximal box towards the distal one)."""
         distal, proximal = self.pairs[row]
         transforms = {} if transforms is None else transforms
-        result = coal.DistanceResult()
-        self._functors[row](self._transform(poses, proximal, transforms),
-                            self._transform(poses, distal, transforms), self._request, result)
-        normal = np.asarray(result.normal, dtype=float)
-        norm = np.linalg.norm(normal)
-        if not np.isfinite(norm) or norm < 1e-12:       # degenerate: push along the centre line
-            normal = poses[1][distal] - poses[1][proximal]
-            norm = np.linalg.norm(normal) or 1.0
-        return PairDistance(float(result.min_distance), np.asarray(result.getNearestPoint2()),
-                            np.asarray(result.getNearestPoint1()), normal / norm)
+        distance, on_proximal, on_distal, normal = exact_box_distance(
+            self._functors[row], self._transform(poses, proximal, transforms),
+            self._transform(poses, distal, transforms), self._request, poses[1][proximal], poses[1][distal])
+        return PairDistance(distance, on_distal, on_proximal, normal)
 
     def distances(self, q: np.ndarray, finger_travel: float) -> np.ndarray:
         """Exact signed distance of every pair (checks and tests)."""

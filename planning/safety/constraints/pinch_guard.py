@@ -43,7 +43,7 @@ from planning.safety.config import PinchGuardConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
 from planning.safety.constraints.self_clearance import body_boxes
 from planning.safety.geometry import BoxStack, spheres_boxes_clearance
-from planning.safety.link_boxes import LinkBoxes
+from planning.safety.link_boxes import LinkBoxes, exact_box_distance
 
 MIN_GRADIENT = 1e-3      # m/s of gap rate per rad/s: rows below are left out
 
@@ -86,16 +86,11 @@ class PinchGuard(Constraint):
     def gap(self, poses, link: int, body: int) -> tuple[float, np.ndarray, np.ndarray]:
         """(distance, witness point on the link box, unit normal from the body box to the link box)."""
         rotations, centres = poses
-        result = coal.DistanceResult()
-        self._functors[link][body](self._body_poses[body], coal.Transform3s(np.array(rotations[link]),
-                                                                             np.array(centres[link])),
-                                   self._request, result)
-        normal = np.asarray(result.normal, dtype=float)
-        norm = np.linalg.norm(normal)
-        if not np.isfinite(norm) or norm < 1e-12:          # degenerate: along the centre line
-            normal = centres[link] - self.bodies.centres[body]
-            norm = np.linalg.norm(normal) or 1.0
-        return float(result.min_distance), np.asarray(result.getNearestPoint2(), dtype=float), normal / norm
+        distance, _, on_link, normal = exact_box_distance(
+            self._functors[link][body], self._body_poses[body],
+            coal.Transform3s(np.array(rotations[link]), np.array(centres[link])), self._request,
+            self.bodies.centres[body], centres[link])
+        return distance, on_link, normal
 
     def fill(self, state: StepState, context: StepContext, A, lo, hi):
         self.relaxed = np.zeros(self.num_rows, dtype=bool)
