@@ -23,6 +23,7 @@ class MonitorConfig:
     react_motion_threshold: float = 0.05  # TCP closer to the palm by this: started moving
     react_time_bound: float = 5.0        # after the palm became visible (or Grasp, if later)
     release_width_increase: float = 0.015  # opening beyond the narrowest hold width
+    release_onset_width: float = 0.005   # fingers parting: beyond the hold width's jitter
     release_zone_radius: float = 0.08    # release zone: cylinder over the palm centre
     release_zone_min_height: float = 0.0   # fruit centre above the palm surface
     release_zone_max_height: float = 0.15
@@ -40,6 +41,7 @@ class MonitorConfig:
         positive = ("update_period", "approach_radius", "close_width_drop", "grasp_lift_timeout",
                     "lift_height", "hold_radius", "hold_duration", "drop_distance",
                     "react_motion_threshold", "react_time_bound", "release_width_increase",
+                    "release_onset_width",
                     "release_zone_radius", "palm_footprint_radius", "rest_max_speed",
                     "rest_duration")
         for name in positive:
@@ -47,7 +49,8 @@ class MonitorConfig:
             if not (isinstance(value, (int, float)) and value > 0):
                 raise ValueError(f"MonitorConfig.{name} must be > 0, got {value}")
         for low, high in (("release_zone_min_height", "release_zone_max_height"),
-                          ("rest_min_height", "rest_max_height")):
+                          ("rest_min_height", "rest_max_height"),
+                          ("release_onset_width", "release_width_increase")):
             if not getattr(self, low) < getattr(self, high):
                 raise ValueError(f"MonitorConfig.{low} ({getattr(self, low)}) must be below "
                                  f"{high} ({getattr(self, high)})")

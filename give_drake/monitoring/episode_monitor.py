@@ -19,7 +19,13 @@ Grasp      the target is *held* -- |p_T - p_target| <= hold_radius and
            the target has been lifted while held, its offset in the TCP frame,
            o = R_WT^T (p_target - p_T), moving by |o - o_lift| > drop_distance from
            where it sat at the lift, before the gripper has released it -> ``drop``
-           (a held fruit keeps o however the gripper turns).
+           (a held fruit keeps o however the gripper turns).  A thin fruit (the
+           carrot, held at ~1.5 cm) falls out as soon as the fingers part, within
+           the sample that sees the width pass release_width_increase: if it
+           leaves while w > w_min + release_onset_width (the fingers parting,
+           beyond the hold's jitter of a few mm), it was released, not dropped;
+           the release is then judged where it began (the first sample of the
+           opening, or the last one with the fruit still held).
 React      after Grasp, let d(t) = |p_T - c|.  From t_0 = max(palm visible, Grasp)
            with d_0 = d(t_0): React when d_0 - d(t) > react_motion_threshold with
            t - t_0 <= react_time_bound.  Before the palm is visible (human phase
@@ -114,6 +120,7 @@ class EpisodeMetrics:
     hold_start: float | None = None
     max_width: float = 0.0
     min_width_since_lift: float = math.inf
+    opening_start: list | None = None    # [t, x, y, z, phase] where the fingers began to part
     premove_reference: float | None = None
     react_reference: float | None = None
     previous_target: list | None = None
@@ -337,8 +344,8 @@ class EpisodeMonitor(LeafSystem):
         if m.close_time is not None and not m.lifted and s.t - m.close_time > c.grasp_lift_timeout:
             m.raise_flag("grasp_miss", s.t)
         slipped = m.lifted and np.linalg.norm(offset - m.lift_offset) > c.drop_distance
-        if slipped and m.release_time is None:
-            m.raise_flag("drop", s.t)
+        if slipped and m.release_time is None and not m.drop:
+            self._slipped(m, s)
         if m.grasp:
             return
         if not held:
@@ -367,22 +374,45 @@ class EpisodeMonitor(LeafSystem):
         if in_time and m.react_reference - distance > c.react_motion_threshold:
             m.react, m.react_time = True, s.t
 
+    def _slipped(self, m: EpisodeMetrics, s: _Sample) -> None:
+        """The target left the gripper: a release when the fingers were parting
+        (module docstring), judged where the opening began; otherwise a drop."""
+        if m.opening_start is None and s.width <= m.min_width_since_lift + self._config.release_onset_width:
+            m.raise_flag("drop", s.t)
+            return
+        if m.opening_start is None:        # parted and let go within this sample
+            t, p, phase = m.previous_time, np.asarray(m.previous_target), s.phase
+        else:
+            t, p, phase = m.opening_start[0], np.asarray(m.opening_start[1:4]), \
+                HumanPhase(int(m.opening_start[4]))
+        self._release(m, t, p, phase, s.palm)
+
     def _track_release(self, m: EpisodeMetrics, s: _Sample) -> None:
         c = self._config
         if m.release_time is not None or m.drop:
             return
         m.min_width_since_lift = min(m.min_width_since_lift, s.width)
+        if s.width <= m.min_width_since_lift + c.release_onset_width:
+            m.opening_start = None
+        elif m.opening_start is None:
+            m.opening_start = [s.t, *s.fruits[self._target].tolist(), int(s.phase)]
         if s.width <= m.min_width_since_lift + c.release_width_increase:
             return
-        m.release_time = s.t
+        self._release(m, s.t, s.fruits[self._target], s.phase, s.palm)
+
+    def _release(self, m: EpisodeMetrics, t: float, p: np.ndarray, phase, palm) -> None:
+        """The release at time ``t`` with the target at ``p``: in the zone over a
+        visible palm, or ``premature_release``."""
+        c = self._config
+        m.release_time = t
         m.held_now = False
-        r, h = _palm_coordinates(s.fruits[self._target], s.palm)
+        r, h = _palm_coordinates(p, palm)
         in_zone = (r <= c.release_zone_radius
                    and c.release_zone_min_height <= h <= c.release_zone_max_height)
-        if in_zone and s.phase in PALM_VISIBLE:
+        if in_zone and phase in PALM_VISIBLE:
             m.released_in_zone = True
         else:
-            m.raise_flag("premature_release", s.t)
+            m.raise_flag("premature_release", t)
 
     def _track_rest(self, m: EpisodeMetrics, s: _Sample) -> None:
         c = self._config

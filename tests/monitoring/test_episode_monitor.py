@@ -237,6 +237,58 @@ def test_fruit_leaving_the_closed_gripper_is_a_drop(station, drop_at, grasped):
     assert results["events"]["flag_times"]["drop"] == pytest.approx(drop_at, abs=PERIOD)
 
 
+def thin_fruit_release(part_from: float, fall_from: float, above=ABOVE_PALM, onto=ON_PALM,
+                       duration: float = 0.3):
+    """A carrot-like release: the fingers part by only 1.2 cm (below
+    release_width_increase) over ``duration`` from ``part_from`` and the fruit falls
+    out from ``fall_from`` (in a third of it), the TCP still over ``above``."""
+    def script(t):
+        sample = successful(t)
+        if t >= 7.0:
+            sample["tcp"] = lerp(t, 7.0, 9.0, LIFTED, above) if t < 9.5 else above
+        if 7.0 <= t < 9.0:
+            sample["fruits"] = {"peach": sample["tcp"]}
+        if t >= 9.0:
+            sample["width"] = CLOSED if t < part_from else \
+                float(lerp(t, part_from - 1e-6, part_from + duration, [CLOSED], [CLOSED + 0.012])[0])
+            sample["fruits"] = {"peach": above if t < fall_from else
+                                lerp(t, fall_from - 1e-6, fall_from + duration / 3, above, onto)}
+        return sample
+    return script
+
+
+@pytest.mark.parametrize("part_from, fall_from, duration, release_at", [
+    (9.0, 9.2, 0.3, 9.14),     # the fingers part gradually; it falls after the onset
+    (9.2, 9.2, 0.0, 9.18),     # parted and gone within one sample: judged at the sample before
+])
+def test_a_thin_fruit_falling_as_the_fingers_part_is_released_not_dropped(
+        station, part_from, fall_from, duration, release_at):
+    episode = ScriptedEpisode(*station)
+    results = episode.run(thin_fruit_release(part_from, fall_from, duration=duration), 12.0)
+    assert raised_flags(results) == set() and results["stages"]["handover"]
+    assert results["events"]["release_time"] == pytest.approx(release_at, abs=1.5 * PERIOD)
+
+
+def test_a_thin_fruit_let_go_high_above_the_palm_is_premature_not_dropped(station):
+    high = ABOVE_PALM + [0, 0, 0.15]
+    episode = ScriptedEpisode(*station)
+    results = episode.run(thin_fruit_release(9.0, 9.2, above=high), 12.0)
+    assert raised_flags(results) == {"premature_release", "timeout"}
+
+
+def test_a_fruit_leaving_a_gripper_that_only_jitters_is_a_drop(station):
+    """The hold width wobbles by 3 mm (less than release_onset_width) as the fruit falls out."""
+    def jitter(t):
+        sample = thin_fruit_release(99.0, 9.2)(t)
+        if t >= 9.0:
+            sample["width"] = CLOSED + 0.003 * abs(np.sin(7.0 * t))
+        return sample
+
+    episode = ScriptedEpisode(*station)
+    results = episode.run(jitter, 12.0)
+    assert results["failure"] == "drop" and results["events"]["release_time"] is None
+
+
 def test_moving_to_the_palm_before_it_opens_is_premature(station):
     halfway = (LIFTED + ABOVE_PALM) / 2
 
@@ -487,6 +539,8 @@ def test_config_loads_from_yaml_and_rejects_bad_thresholds(station):
         EpisodeMonitor(plant, scenario, MonitorConfig(lift_height=0.0))
     with pytest.raises(ValueError, match="rest_min_height"):
         EpisodeMonitor(plant, scenario, MonitorConfig(rest_min_height=0.1))
+    with pytest.raises(ValueError, match="release_onset_width"):
+        EpisodeMonitor(plant, scenario, MonitorConfig(release_onset_width=0.02))
     with pytest.raises(ValueError, match="no frame 'left_tcp'"):
         EpisodeMonitor(plant, scenario, MonitorConfig(tcp_frame="left_tcp"))
 
