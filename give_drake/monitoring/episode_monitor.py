@@ -110,6 +110,7 @@ class EpisodeMetrics:
     react_time: float | None = None
     release_time: float | None = None
     released_in_zone: bool = False
+    release_place: list | None = None    # [r, h] of the target at the release (palm coordinates, m)
     rest_start_time: float | None = None
     rested_on_palm: bool = False
     handover_time: float | None = None   # resting confirmed
@@ -407,6 +408,7 @@ class EpisodeMonitor(LeafSystem):
         m.release_time = t
         m.held_now = False
         r, h = _palm_coordinates(p, palm)
+        m.release_place = [r, h]
         in_zone = (r <= c.release_zone_radius
                    and c.release_zone_min_height <= h <= c.release_zone_max_height)
         if in_zone and phase in PALM_VISIBLE:
@@ -487,6 +489,8 @@ def episode_results(m: EpisodeMetrics, target: str) -> dict:
         "failure": failure,
         "first_approached": m.first_approached,
         "human_contact_pair": m.human_contact_pair,
+        "release_place": (None if m.release_place is None else
+                          {"radius": m.release_place[0], "height": m.release_place[1]}),
         "timings": {
             "time_to_identify": m.identify_time,
             "time_to_grasp": m.lift_time,

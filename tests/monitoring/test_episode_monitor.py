@@ -160,6 +160,8 @@ def test_successful_episode_reaches_every_stage_in_order(station):
     assert events["palm_visible_time"] == pytest.approx(6.5)
     assert 0.5 < timings["time_to_react"] < 1.0  # moves at 7.0, 5 cm closer by ~7.3
     assert 9.0 < events["release_time"] < 9.3
+    place = results["release_place"]       # released from the TCP 8 cm over the palm centre
+    assert place["radius"] < 0.01 and 0.04 < place["height"] <= 0.08
     assert timings["time_to_handover"] == pytest.approx(events["release_time"] - 6.5)
     assert events["handover_time"] == pytest.approx(events["rest_start_time"] + 1.0, abs=PERIOD)
     assert timings["policy_compute_time"] is None
@@ -274,6 +276,7 @@ def test_a_thin_fruit_let_go_high_above_the_palm_is_premature_not_dropped(statio
     episode = ScriptedEpisode(*station)
     results = episode.run(thin_fruit_release(9.0, 9.2, above=high), 12.0)
     assert raised_flags(results) == {"premature_release", "timeout"}
+    assert results["release_place"]["height"] == pytest.approx(0.23, abs=0.01)
 
 
 def test_a_fruit_leaving_a_gripper_that_only_jitters_is_a_drop(station):
