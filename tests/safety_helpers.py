@@ -7,7 +7,7 @@ def isolated_filter(arm, keep=()):
     from planning.safety import SafetyFilter, SafetyFilterConfig
     cfg = SafetyFilterConfig()
     for name in ("table_clearance", "self_clearance", "own_arm_clearance", "human_clearance",
-                 "above_palm", "speed_separation", "pinch_guard"):
+                 "above_palm", "speed_separation", "pinch_guard", "arm_body_clearance"):
         if name not in keep:
             getattr(cfg, name).enabled = False
     return SafetyFilter(arm, cfg)

@@ -106,6 +106,20 @@ class OwnArmClearanceConfig:
 
 
 @dataclass
+class ArmBodyClearanceConfig:
+    """The forearm and wrist keep off the chest and head, on the URDF's exact
+    boxes (constraints/arm_body_clearance.py).  The expert's own motions bring
+    link 4 within 2.0 mm and link 5 within 1.8 mm of the chest box, so
+    margin + barrier.margin stay below that."""
+
+    enabled: bool = True
+    frames: list[str] = field(default_factory=lambda: ["arm_link4", "arm_link5", "arm_link6"])
+    margin: float = 0.0005                 # m between the boxes
+    influence: float = 0.05                # m: pairs surely farther apart get no row this step
+    barrier: BarrierConfig = field(default_factory=lambda: BarrierConfig(margin=0.0005))
+
+
+@dataclass
 class PinchGuardConfig:
     """No closing of a gap between an arm link's box and the chest or head while
     part of the person is in it (constraints/pinch_guard.py)."""
@@ -189,6 +203,7 @@ class SafetyFilterConfig:
     self_clearance: SelfClearanceConfig = field(default_factory=SelfClearanceConfig)
     own_arm_clearance: OwnArmClearanceConfig = field(default_factory=OwnArmClearanceConfig)
     pinch_guard: PinchGuardConfig = field(default_factory=PinchGuardConfig)
+    arm_body_clearance: ArmBodyClearanceConfig = field(default_factory=ArmBodyClearanceConfig)
     speed_separation: SpeedSeparationConfig = field(default_factory=SpeedSeparationConfig)
     gripper_interlock: GripperInterlockConfig = field(default_factory=GripperInterlockConfig)
     funnel: PalmFunnelConfig = field(default_factory=PalmFunnelConfig)

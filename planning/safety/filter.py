@@ -51,8 +51,8 @@ it let the arm close more contacts, 103 against 59 steps in one case).
 
 Its last pass: where the hard rows themselves cannot be met within the box (a
 push has folded the arm into itself or pinned it against the body), the same
-QP is solved with the table, self and own-arm rows softened by the same sigma
-too (LAST_PASS_SOFTENED; diagnostics.fallback = "least shortfall, every
+QP is solved with the table, self, own-arm, arm-body and pinch rows softened by
+the same sigma too (LAST_PASS_SOFTENED; diagnostics.fallback = "least shortfall, every
 barrier").  It is feasible whenever the joint box is, so the arm makes the
 largest shortfall of any barrier as small as the box allows instead of
 braking blind.  There the human rows weigh no more than the others, which is
@@ -128,6 +128,7 @@ from planning.safety.constraints.joint_position_limit import (JointPositionLimit
 from planning.safety.constraints.joint_velocity_limit import JointVelocityLimit, JointVelocityLimitConfig
 from planning.safety.constraints.human_link_clearance import HumanLinkClearance
 from planning.safety.constraints.own_arm_clearance import OwnArmClearance
+from planning.safety.constraints.arm_body_clearance import ArmBodyClearance
 from planning.safety.constraints.pinch_guard import PinchGuard
 from planning.safety.constraints.self_clearance import SelfClearance, SelfClearanceConfig
 from planning.safety.constraints.speed_separation import SpeedSeparation, SpeedSeparationConfig
@@ -150,8 +151,8 @@ SHORTFALL_WEIGHT = 1.0e3   # 1 / (m/s): linear cost of a barrier slack in the la
 PRESENT_CONTACT_PRIORITY = 10.0
 SOFTENED_CONSTRAINTS = ("human_clearance", "human_link_clearance")   # the rows the least-shortfall QP softens
 # The rows its last pass softens as well before a safe stop (module docstring).
-LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "table_clearance",
-                                             "pinch_guard")
+LAST_PASS_SOFTENED = SOFTENED_CONSTRAINTS + ("self_clearance", "own_arm_clearance", "arm_body_clearance",
+                                             "table_clearance", "pinch_guard")
 # Its OSQP iteration budget, in multiples of the first passes' ``max_iter``: it is
 # the answer before a blind brake, and it runs only where the others failed (in
 # benign episodes: a carried fruit meeting a palm raised fast towards it).  Where
@@ -238,6 +239,7 @@ class SafetyFilter:
             (lambda: TableClearance(groups, cfg.table_clearance), cfg.table_clearance.enabled),
             (lambda: SelfClearance(arm, groups, cfg.self_clearance), cfg.self_clearance.enabled),
             (lambda: OwnArmClearance(arm, cfg.own_arm_clearance), cfg.own_arm_clearance.enabled),
+            (lambda: ArmBodyClearance(arm, cfg.arm_body_clearance), cfg.arm_body_clearance.enabled),
             (lambda: PinchGuard(arm, cfg.pinch_guard), cfg.pinch_guard.enabled),
             (lambda: SpeedSeparation(cfg.speed_separation), cfg.speed_separation.enabled))
         self.row_constraints = [make() for make, on in optional if on]
@@ -299,7 +301,7 @@ class SafetyFilter:
             raise ValueError(f"SafetyFilterConfig: human_velocity_time_constant must be >= 0, "
                              f"got {cfg.human_velocity_time_constant}")
         for name in ("human_clearance", "above_palm", "table_clearance", "self_clearance",
-                     "own_arm_clearance"):
+                     "own_arm_clearance", "arm_body_clearance"):
             validate_barrier_config(getattr(cfg, name).barrier, cfg.dt, name)
 
     # ------------------------------------------------------------------ API

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planning.robot_model import GRIPPER_OPEN, ArmLimits
-from planning.safety.barrier import RELAX_FRACTION
+from planning.safety.barrier import RELAX_FRACTION, barrier_rate_lower_bound, relax_to_reachable
 from planning.safety.inputs import HumanPoints, PalmState
 from planning.safety.palm_funnel import ReleaseFunnel
 from planning.safety.spheres import SphereState
@@ -96,6 +96,21 @@ class Constraint:
         pattern = np.zeros((self.num_rows, NX), dtype=bool)
         pattern[:, :NV] = True
         return pattern
+
+
+def fill_unit_barrier_rows(constraint: Constraint, rows: np.ndarray, grads: np.ndarray,
+                           distances: np.ndarray, margin: float, barrier, state: StepState,
+                           context: StepContext, A: np.ndarray, lo: np.ndarray) -> None:
+    """Barrier rows grad^T v >= -alpha(d - margin - barrier.margin) of the pairs
+    ``rows`` (``barrier.py``), relaxed to what the acceleration limit reaches
+    (``constraint.relaxed``), written as unit rows: the same half-spaces, with
+    long and short lever arms weighing alike in OSQP's scaling."""
+    norms = np.linalg.norm(grads, axis=1)
+    bound = barrier_rate_lower_bound(distances - margin - barrier.margin, barrier, state.dt, context.recover)
+    lower, constraint.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev, state.limits.a_max,
+                                                         state.dt, context.relax_fraction)
+    A[rows, :NV] = grads / norms[:, None]
+    lo[rows] = lower / norms
 
 
 class JointBoxConstraint(Constraint):

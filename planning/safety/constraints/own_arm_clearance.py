@@ -38,9 +38,8 @@ import coal
 import numpy as np
 
 from planning.robot_model import ArmModel
-from planning.safety.barrier import barrier_rate_lower_bound, relax_to_reachable
 from planning.safety.config import OwnArmClearanceConfig
-from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
+from planning.safety.constraints.base import NV, Constraint, StepContext, StepState, fill_unit_barrier_rows
 from planning.safety.link_boxes import LinkBoxes, exact_box_distance
 from planning.safety.sphere_cover import CollisionBox
 
@@ -147,14 +146,7 @@ class OwnArmClearance(Constraint):
         # would become a near-equality row that OSQP converges on slowly: left out.
         norms = np.linalg.norm(grads, axis=1)
         keep = norms >= MIN_GRADIENT
-        rows, grads, distances, norms = rows[keep], grads[keep], distances[keep], norms[keep]
-        if not len(rows):
+        if not keep.any():
             return
-        bound = barrier_rate_lower_bound(distances - cfg.margin - cfg.barrier.margin, cfg.barrier,
-                                         state.dt, context.recover)
-        lower, self.relaxed[rows] = relax_to_reachable(bound, grads, state.v_prev,
-                                                       state.limits.a_max, state.dt, context.relax_fraction)
-        # Unit rows (the same half-spaces): pairs with long and short lever arms
-        # weigh alike in OSQP's scaling.
-        A[rows, :NV] = grads / norms[:, None]
-        lo[rows] = lower / norms
+        fill_unit_barrier_rows(self, rows[keep], grads[keep], distances[keep], cfg.margin, cfg.barrier,
+                               state, context, A, lo)

@@ -23,7 +23,7 @@ than ``occupancy`` to both:
     n^T J_X(p_X) v >= 0
 
 with the exact gap's witness point p_X on X and unit normal n from C towards X
-(coal, as in ``own_arm_clearance``; J_X from ``LinkBoxes``): the link's nearest
+(``link_body_gaps``): the link's nearest
 point does not move towards the body, whatever the person does.  It allows
 moving along the gap or opening it.  A link already closing the gap brakes as
 hard as the acceleration limit allows (``relax_to_reachable``).  The rows are
@@ -34,16 +34,14 @@ motion: the filter yields to it (``yield_to_push``) and these rows only stop
 the arm adding to it.
 """
 
-import coal
 import numpy as np
 
 from planning.robot_model import ArmModel
 from planning.safety.barrier import relax_to_reachable
 from planning.safety.config import PinchGuardConfig
 from planning.safety.constraints.base import NV, Constraint, StepContext, StepState
-from planning.safety.constraints.self_clearance import body_boxes
 from planning.safety.geometry import BoxStack, spheres_boxes_clearance
-from planning.safety.link_boxes import LinkBoxes, exact_box_distance
+from planning.safety.link_body_gaps import LinkBodyGaps
 
 MIN_GRADIENT = 1e-3      # m/s of gap rate per rad/s: rows below are left out
 
@@ -55,18 +53,10 @@ class PinchGuard(Constraint):
         self.config = config or PinchGuardConfig()
         if self.config.occupancy <= 0:
             raise ValueError(f"{self.name}: occupancy must be > 0, got {self.config.occupancy}")
-        self.links = LinkBoxes(arm, tuple(self.config.frames))
-        self.bodies = BoxStack.of(body_boxes(arm))
-        n_bodies = len(self.bodies.centres)
-        # The functors keep raw pointers to the shapes: the shapes must live as long.
-        self._link_shapes = [coal.Box(*(2.0 * h)) for h in self.links.half_sizes]
-        self._body_shapes = [coal.Box(*(2.0 * h)) for h in self.bodies.half_sizes]
-        self._body_poses = [coal.Transform3s(R, c) for R, c in zip(self.bodies.rotations, self.bodies.centres)]
-        self._functors = [[coal.ComputeDistance(body, link) for body in self._body_shapes]
-                          for link in self._link_shapes]
-        self._request = coal.DistanceRequest()
-        self._num_bodies = n_bodies
-        super().__init__(len(self.links) * n_bodies)
+        self.gaps = LinkBodyGaps(arm, self.config.frames)
+        self.links, self.bodies = self.gaps.links, self.gaps.bodies
+        self._num_bodies = self.gaps.num_bodies
+        super().__init__(self.gaps.num_pairs)
         self.occupied = np.zeros(self.num_rows, dtype=bool)
 
     def near_body(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -85,12 +75,7 @@ class PinchGuard(Constraint):
 
     def gap(self, poses, link: int, body: int) -> tuple[float, np.ndarray, np.ndarray]:
         """(distance, witness point on the link box, unit normal from the body box to the link box)."""
-        rotations, centres = poses
-        distance, _, on_link, normal = exact_box_distance(
-            self._functors[link][body], self._body_poses[body],
-            coal.Transform3s(np.array(rotations[link]), np.array(centres[link])), self._request,
-            self.bodies.centres[body], centres[link])
-        return distance, on_link, normal
+        return self.gaps.gap(poses, link, body)
 
     def fill(self, state: StepState, context: StepContext, A, lo, hi):
         self.relaxed = np.zeros(self.num_rows, dtype=bool)
@@ -102,15 +87,14 @@ class PinchGuard(Constraint):
         if not near_body.any():
             return
         keep = near_body.any(axis=0)                    # only the spheres at the body can occupy a gap
-        poses = self.links.poses(np.asarray(state.q, dtype=float), state.finger_travel)
+        poses = self.gaps.poses(state.q, state.finger_travel)
         links, bodies = np.nonzero(self.occupied_pairs(poses, points[keep], radii[keep], near_body[:, keep]))
         if not len(links):
             return
         grads = np.zeros((len(links), NV))
         frame_jacobians = {}
         for k, (b, c) in enumerate(zip(links.tolist(), bodies.tolist())):
-            _, witness, normal = self.gap(poses, b, c)
-            grads[k] = normal @ self.links.point_jacobian(b, witness, frame_jacobians)
+            grads[k] = self.gaps.gradient(poses, b, c, frame_jacobians)[1]
         norms = np.linalg.norm(grads, axis=1)
         keep = norms >= MIN_GRADIENT
         if not keep.any():
