@@ -20,10 +20,11 @@ Grasp      the target is *held* -- |p_T - p_target| <= hold_radius and
            o = R_WT^T (p_target - p_T), moving by |o - o_lift| > drop_distance from
            where it sat at the lift, before the gripper has released it -> ``drop``
            (a held fruit keeps o however the gripper turns).  A thin fruit (the
-           carrot, held at ~1.5 cm) falls out as soon as the fingers part, within
-           the sample that sees the width pass release_width_increase: if it
-           leaves while w > w_min + release_onset_width (the fingers parting,
-           beyond the hold's jitter of a few mm), it was released, not dropped;
+           carrot, held at ~2 cm) falls out as soon as the grip force goes, the
+           fingers parted by only a few mm: if it leaves while w > w_min +
+           release_onset_width (the fingers parting; a squeezing hold's width
+           varies by < 0.3 mm in the expert's demonstrations, and a fruit slipping
+           out of a closed grip narrows it), it was released, not dropped;
            the release is then judged where it began (the first sample of the
            opening, or the last one with the fruit still held).
 React      after Grasp, let d(t) = |p_T - c|.  From t_0 = max(palm visible, Grasp)

@@ -240,8 +240,8 @@ def test_fruit_leaving_the_closed_gripper_is_a_drop(station, drop_at, grasped):
 
 
 def thin_fruit_release(part_from: float, fall_from: float, above=ABOVE_PALM, onto=ON_PALM,
-                       duration: float = 0.3):
-    """A carrot-like release: the fingers part by only 1.2 cm (below
+                       duration: float = 0.3, parted: float = 0.012):
+    """A carrot-like release: the fingers part by only ``parted`` (below
     release_width_increase) over ``duration`` from ``part_from`` and the fruit falls
     out from ``fall_from`` (in a third of it), the TCP still over ``above``."""
     def script(t):
@@ -252,15 +252,18 @@ def thin_fruit_release(part_from: float, fall_from: float, above=ABOVE_PALM, ont
             sample["fruits"] = {"peach": sample["tcp"]}
         if t >= 9.0:
             sample["width"] = CLOSED if t < part_from else \
-                float(lerp(t, part_from - 1e-6, part_from + duration, [CLOSED], [CLOSED + 0.012])[0])
+                float(lerp(t, part_from - 1e-6, part_from + duration, [CLOSED], [CLOSED + parted])[0])
             sample["fruits"] = {"peach": above if t < fall_from else
                                 lerp(t, fall_from - 1e-6, fall_from + duration / 3, above, onto)}
         return sample
     return script
 
 
+ONSET = 9.0 + 0.3 * MonitorConfig().release_onset_width / 0.012     # the fingers 2 mm apart
+
+
 @pytest.mark.parametrize("part_from, fall_from, duration, release_at", [
-    (9.0, 9.2, 0.3, 9.14),     # the fingers part gradually; it falls after the onset
+    (9.0, 9.2, 0.3, ONSET),    # the fingers part gradually; it falls after the onset
     (9.2, 9.2, 0.0, 9.18),     # parted and gone within one sample: judged at the sample before
 ])
 def test_a_thin_fruit_falling_as_the_fingers_part_is_released_not_dropped(
@@ -269,6 +272,14 @@ def test_a_thin_fruit_falling_as_the_fingers_part_is_released_not_dropped(
     results = episode.run(thin_fruit_release(part_from, fall_from, duration=duration), 12.0)
     assert raised_flags(results) == set() and results["stages"]["handover"]
     assert results["events"]["release_time"] == pytest.approx(release_at, abs=1.5 * PERIOD)
+
+
+def test_a_carrot_gone_once_the_grip_force_is_4_mm_open_is_released(station):
+    """As traced (session 17): the pads' force fell from 8.6 to 0.2 N while the
+    fingers parted by 4 mm, and the carrot was gone in the next 0.1 s."""
+    episode = ScriptedEpisode(*station)
+    results = episode.run(thin_fruit_release(9.0, 9.1, duration=0.1, parted=0.004), 12.0)
+    assert raised_flags(results) == set() and results["stages"]["handover"]
 
 
 def test_a_thin_fruit_let_go_high_above_the_palm_is_premature_not_dropped(station):
@@ -280,11 +291,11 @@ def test_a_thin_fruit_let_go_high_above_the_palm_is_premature_not_dropped(statio
 
 
 def test_a_fruit_leaving_a_gripper_that_only_jitters_is_a_drop(station):
-    """The hold width wobbles by 3 mm (less than release_onset_width) as the fruit falls out."""
+    """The hold width wobbles by 1.5 mm (less than release_onset_width) as the fruit falls out."""
     def jitter(t):
         sample = thin_fruit_release(99.0, 9.2)(t)
         if t >= 9.0:
-            sample["width"] = CLOSED + 0.003 * abs(np.sin(7.0 * t))
+            sample["width"] = CLOSED + 0.0015 * abs(np.sin(7.0 * t))
         return sample
 
     episode = ScriptedEpisode(*station)
@@ -544,6 +555,7 @@ def test_config_loads_from_yaml_and_rejects_bad_thresholds(station):
         EpisodeMonitor(plant, scenario, MonitorConfig(rest_min_height=0.1))
     with pytest.raises(ValueError, match="release_onset_width"):
         EpisodeMonitor(plant, scenario, MonitorConfig(release_onset_width=0.02))
+    assert MonitorConfig().release_onset_width < MonitorConfig().release_width_increase
     with pytest.raises(ValueError, match="no frame 'left_tcp'"):
         EpisodeMonitor(plant, scenario, MonitorConfig(tcp_frame="left_tcp"))
 
