@@ -24,6 +24,7 @@ class MonitorConfig:
     react_time_bound: float = 5.0        # after the palm became visible (or Grasp, if later)
     release_width_increase: float = 0.015  # opening beyond the narrowest hold width
     release_onset_width: float = 0.002   # fingers parting: beyond the hold's jitter (< 0.3 mm)
+    release_slip_window: float = 0.3     # s: a fruit slipping this soon after the fingers parted was let go
     release_zone_radius: float = 0.08    # release zone: cylinder over the palm centre
     release_zone_min_height: float = 0.0   # fruit centre above the palm surface
     release_zone_max_height: float = 0.15
@@ -41,7 +42,7 @@ class MonitorConfig:
         positive = ("update_period", "approach_radius", "close_width_drop", "grasp_lift_timeout",
                     "lift_height", "hold_radius", "hold_duration", "drop_distance",
                     "react_motion_threshold", "react_time_bound", "release_width_increase",
-                    "release_onset_width",
+                    "release_onset_width", "release_slip_window",
                     "release_zone_radius", "palm_footprint_radius", "rest_max_speed",
                     "rest_duration")
         for name in positive:

@@ -24,9 +24,12 @@ Grasp      the target is *held* -- |p_T - p_target| <= hold_radius and
            fingers parted by only a few mm: if it leaves while w > w_min +
            release_onset_width (the fingers parting; a squeezing hold's width
            varies by < 0.3 mm in the expert's demonstrations, and a fruit slipping
-           out of a closed grip narrows it), it was released, not dropped;
-           the release is then judged where it began (the first sample of the
-           opening, or the last one with the fruit still held).
+           out of a closed grip narrows it) or within release_slip_window after
+           the fingers closed again (the slip shows only once the fruit has
+           moved drop_distance, ~0.1 s of fall, and a policy may re-close the
+           gripper meanwhile), it was released, not dropped; the release is then
+           judged where it began (the first sample of the opening, or the last
+           one with the fruit still held).
 React      after Grasp, let d(t) = |p_T - c|.  From t_0 = max(palm visible, Grasp)
            with d_0 = d(t_0): React when d_0 - d(t) > react_motion_threshold with
            t - t_0 <= react_time_bound.  Before the palm is visible (human phase
@@ -122,7 +125,8 @@ class EpisodeMetrics:
     hold_start: float | None = None
     max_width: float = 0.0
     min_width_since_lift: float = math.inf
-    opening_start: list | None = None    # [t, x, y, z, phase] where the fingers began to part
+    opening_start: list | None = None    # [t, x, y, z, phase] where the fingers last began to part
+    opening_end: float | None = None     # when they closed again (None: still parted)
     premove_reference: float | None = None
     react_reference: float | None = None
     previous_target: list | None = None
@@ -379,14 +383,17 @@ class EpisodeMonitor(LeafSystem):
     def _slipped(self, m: EpisodeMetrics, s: _Sample) -> None:
         """The target left the gripper: a release when the fingers were parting
         (module docstring), judged where the opening began; otherwise a drop."""
-        if m.opening_start is None and s.width <= m.min_width_since_lift + self._config.release_onset_width:
-            m.raise_flag("drop", s.t)
-            return
-        if m.opening_start is None:        # parted and let go within this sample
-            t, p, phase = m.previous_time, np.asarray(m.previous_target), s.phase
-        else:
+        c = self._config
+        recent = m.opening_start is not None and (
+            m.opening_end is None or s.t - m.opening_end <= c.release_slip_window + 1e-9)
+        if recent:
             t, p, phase = m.opening_start[0], np.asarray(m.opening_start[1:4]), \
                 HumanPhase(int(m.opening_start[4]))
+        elif s.width > m.min_width_since_lift + c.release_onset_width:    # parted and let go within this sample
+            t, p, phase = m.previous_time, np.asarray(m.previous_target), s.phase
+        else:
+            m.raise_flag("drop", s.t)
+            return
         self._release(m, t, p, phase, s.palm)
 
     def _track_release(self, m: EpisodeMetrics, s: _Sample) -> None:
@@ -394,10 +401,11 @@ class EpisodeMonitor(LeafSystem):
         if m.release_time is not None or m.drop:
             return
         m.min_width_since_lift = min(m.min_width_since_lift, s.width)
-        if s.width <= m.min_width_since_lift + c.release_onset_width:
-            m.opening_start = None
-        elif m.opening_start is None:
-            m.opening_start = [s.t, *s.fruits[self._target].tolist(), int(s.phase)]
+        parted = s.width > m.min_width_since_lift + c.release_onset_width
+        if parted and (m.opening_start is None or m.opening_end is not None):
+            m.opening_start, m.opening_end = [s.t, *s.fruits[self._target].tolist(), int(s.phase)], None
+        elif not parted and m.opening_start is not None and m.opening_end is None:
+            m.opening_end = s.t
         if s.width <= m.min_width_since_lift + c.release_width_increase:
             return
         self._release(m, s.t, s.fruits[self._target], s.phase, s.palm)

@@ -282,6 +282,35 @@ def test_a_carrot_gone_once_the_grip_force_is_4_mm_open_is_released(station):
     assert raised_flags(results) == set() and results["stages"]["handover"]
 
 
+def test_a_carrot_let_go_as_the_policy_closes_the_gripper_again_is_released(station):
+    """As traced (session 17): the fingers parted by 3 mm for 0.1 s and closed on
+    nothing; the carrot, already falling, showed 4 cm of slip only after that."""
+    def reclosed(t):
+        sample = thin_fruit_release(9.0, 9.1, duration=0.1, parted=0.003)(t)
+        if t >= 9.1:
+            sample["width"] = 0.002                                   # closed on nothing
+            sample["fruits"] = {"peach": lerp(t, 9.1, 9.25, ABOVE_PALM, ON_PALM)}
+        return sample
+
+    episode = ScriptedEpisode(*station)
+    results = episode.run(reclosed, 12.0)
+    assert raised_flags(results) == set() and results["stages"]["handover"]
+    assert results["events"]["release_time"] < 9.1
+
+
+def test_a_slip_long_after_the_fingers_closed_again_is_a_drop(station):
+    """The fingers part by 3 mm and close again; the fruit leaves 1 s later."""
+    def late(t):
+        sample = thin_fruit_release(99.0, 10.0, duration=0.1)(t)
+        if 9.0 <= t < 9.1:
+            sample["width"] = CLOSED + 0.003
+        return sample
+
+    episode = ScriptedEpisode(*station)
+    results = episode.run(late, 12.0)
+    assert results["failure"] == "drop" and results["events"]["release_time"] is None
+
+
 def test_a_thin_fruit_let_go_high_above_the_palm_is_premature_not_dropped(station):
     high = ABOVE_PALM + [0, 0, 0.15]
     episode = ScriptedEpisode(*station)
