@@ -24,7 +24,7 @@ class MonitorConfig:
     react_time_bound: float = 5.0        # after the palm became visible (or Grasp, if later)
     release_width_increase: float = 0.015  # opening beyond the narrowest hold width
     release_onset_width: float = 0.002   # fingers parting: beyond the hold's jitter (< 0.3 mm)
-    release_slip_window: float = 0.3     # s: a fruit slipping this soon after the fingers parted was let go
+    release_slip_window: float = 0.3     # s: a slip this soon after the fingers closed again is still the release
     release_zone_radius: float = 0.08    # release zone: cylinder over the palm centre
     release_zone_min_height: float = 0.0   # fruit centre above the palm surface
     release_zone_max_height: float = 0.15

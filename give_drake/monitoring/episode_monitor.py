@@ -36,7 +36,7 @@ React      after Grasp, let d(t) = |p_T - c|.  From t_0 = max(palm visible, Gras
            PALM_OPEN or DONE), d is measured to the scenario's handover position
            from its value at Grasp, and the same test is ``premature_move``.
 Handover   *release*: after the lift, w > w_min + release_width_increase (w_min:
-           narrowest width since the lift).  At the release, with h = (p - c).n and
+           narrowest width since the lift), or a thin fruit let go (Grasp, above).  At the release, with h = (p - c).n and
            r = |(p - c) - h n|, the target must lie in the zone r <= release_zone_radius,
            release_zone_min_height <= h <= release_zone_max_height, and the palm must
            be visible; otherwise ``premature_release``.  After a good release the

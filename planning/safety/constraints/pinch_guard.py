@@ -73,10 +73,6 @@ class PinchGuard(Constraint):
         near_link = near_link < self.config.occupancy
         return (near_link[:, None, :] & near_body[None, :, :]).any(axis=2)
 
-    def gap(self, poses, link: int, body: int) -> tuple[float, np.ndarray, np.ndarray]:
-        """(distance, witness point on the link box, unit normal from the body box to the link box)."""
-        return self.gaps.gap(poses, link, body)
-
     def fill(self, state: StepState, context: StepContext, A, lo, hi):
         self.relaxed = np.zeros(self.num_rows, dtype=bool)
         self.occupied = np.zeros(self.num_rows, dtype=bool)

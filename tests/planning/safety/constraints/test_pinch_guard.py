@@ -16,7 +16,7 @@ UPPER_ARM, CHEST = 1, 0        # arm_link2's box among the default frames; the c
 def hand_in_gap(guard, q, link=UPPER_ARM, body=CHEST, radius=0.012):
     """A finger sphere halfway between the link box and the body box at ``q``."""
     poses = guard.links.poses(q, 0.0)
-    distance, on_link, normal = guard.gap(poses, link, body)
+    distance, on_link, normal = guard.gaps.gap(poses, link, body)
     return HumanPoints((on_link - 0.5 * distance * normal)[None], np.array([radius]), True)
 
 
@@ -24,7 +24,7 @@ def hand_beside_link(guard, q, link=UPPER_ARM, body=CHEST, radius=0.012):
     """A finger sphere 2 cm off the link box on its side away from the body."""
     poses = guard.links.poses(q, 0.0)
     rotations, centres = poses
-    _, _, normal = guard.gap(poses, link, body)
+    _, _, normal = guard.gaps.gap(poses, link, body)
     support = np.abs(rotations[link].T @ normal) @ guard.links.half_sizes[link]   # box extent along n
     return HumanPoints((centres[link] + (support + 0.02 + radius) * normal)[None], np.array([radius]), True)
 
@@ -32,7 +32,7 @@ def hand_beside_link(guard, q, link=UPPER_ARM, body=CHEST, radius=0.012):
 def gap_closing_velocity(guard, q, link=UPPER_ARM, body=CHEST):
     """The unit joint velocity that closes the link-body gap fastest."""
     poses = guard.links.poses(q, 0.0)
-    _, witness, normal = guard.gap(poses, link, body)
+    _, witness, normal = guard.gaps.gap(poses, link, body)
     g = normal @ guard.links.point_jacobian(link, witness, {})
     return -g / np.linalg.norm(g)
 
@@ -65,10 +65,10 @@ def test_rows_are_the_gaps_rates_and_only_for_an_occupied_gap(arm):
     assert guard.occupied[row] and np.isfinite(lo[row])
     assert lo[row] == pytest.approx(0.0)                     # from rest: the gap must not close
     eps, rng = 1e-6, np.random.default_rng(0)
-    d0 = guard.gap(guard.links.poses(q, 0.0), UPPER_ARM, CHEST)[0]
+    d0 = guard.gaps.gap(guard.links.poses(q, 0.0), UPPER_ARM, CHEST)[0]
     rates, predicted = [], []
     for v in rng.normal(size=(5, 6)):
-        d1 = guard.gap(guard.links.poses(q + eps * v, 0.0), UPPER_ARM, CHEST)[0]
+        d1 = guard.gaps.gap(guard.links.poses(q + eps * v, 0.0), UPPER_ARM, CHEST)[0]
         rates.append((d1 - d0) / eps)
         predicted.append(A[row, :6] @ v)
     scale = np.linalg.norm(rates) / np.linalg.norm(predicted)     # the row is scaled to unit norm
@@ -92,12 +92,12 @@ def test_the_arm_does_not_squeeze_a_hand_against_the_chest(arm, where):
     v_cmd = 0.5 * gap_closing_velocity(probe, q0)
     filt = isolated_filter(arm, keep=("pinch_guard",))
     filt.reset(q0)
-    start = probe.gap(probe.links.poses(q0, 0.0), UPPER_ARM, CHEST)[0]
+    start = probe.gaps.gap(probe.links.poses(q0, 0.0), UPPER_ARM, CHEST)[0]
     smallest = start
     for _ in range(40):
         q = filt.memory.q
         out = filt.step(step_inputs(filt, human, v_cmd, q, filt.memory.v))
-        smallest = min(smallest, probe.gap(probe.links.poses(out.q_next, 0.0), UPPER_ARM, CHEST)[0])
+        smallest = min(smallest, probe.gaps.gap(probe.links.poses(out.q_next, 0.0), UPPER_ARM, CHEST)[0])
     if where == "in_gap":
         assert smallest >= start - 1e-4
     else:
