@@ -5,6 +5,7 @@
                                  [--duration D] [--tail S | --full-duration] [--keep-all]
                                  [--max-attempts M] [--instruction phase|sip]
                                  [--perception oracle|learned|mediapipe] [--execution-noise STD]
+                                 [--late-start S]
 
 The paper's 270 demonstrations, one command (both settings, the three locations
 and fruits, the seen participant; about 2-3 CPU-minutes per episode):
@@ -66,13 +67,17 @@ def parse_args(argv=None) -> CollectOptions:
     p.add_argument("--execution-noise", type=float, default=0.0, metavar="STD",
                    help="DART noise: m per axis on the expert's executed TCP while delivering; "
                         "the dataset records the unperturbed action (default: off)")
+    p.add_argument("--late-start", type=float, default=0.0, metavar="S",
+                   help="late starts: the expert waits U(0, S) s more after deciding to grasp "
+                        "(default: off)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     opts = CollectOptions(episodes=a.episodes, out=a.out, seed=a.seed, scenario=a.scenario,
                           suite=a.suite, workers=a.workers, fps=a.fps, duration=a.duration,
                           tail=-1.0 if a.full_duration else a.tail, keep_all=a.keep_all,
                           max_attempts=a.max_attempts, instruction=a.instruction,
-                          perception=a.perception, execution_noise=a.execution_noise, quiet=a.quiet)
+                          perception=a.perception, execution_noise=a.execution_noise,
+                          late_start=a.late_start, quiet=a.quiet)
     if not a.full_duration and a.tail < 0:
         p.error(f"--tail must be >= 0 seconds, got {a.tail} (use --full-duration)")
     return opts

@@ -68,6 +68,12 @@ read just after the updates at t_k and the hand-gesture update that follows at
 An episode ends ``--tail`` s after the expert is done with a successful
 handover, or after ``--duration`` (default the scenario's).
 
+Late starts (``--late-start S`` > 0): attempt i's expert waits
+``start_delay`` ~ U(0, S) s (drawn from the trial seed, recorded in the
+episode's row) after its decision before the grasp starts, whatever the hand
+does meanwhile -- demonstrations of a robot still at home after the pointing
+is over, which a learned policy that missed the gesture needs to recover.
+
 Bad options exit 2 with one line naming what is wrong.
 """
 
@@ -337,6 +343,7 @@ def episode_scenario(job: dict):
         scenario.perception.backend = job["perception"]
     if job.get("execution_noise"):
         scenario.expert.execution_noise.std = job["execution_noise"]
+    scenario.expert.start_delay = job.get("start_delay", 0.0)
     return scenario
 
 
@@ -386,6 +393,8 @@ def _record_episode(job: dict, start: float) -> dict:
                                       "sip": text_runs(sampler.sip_texts)},
                      "success": success, "failure": summary["failure"],
                      "stages": summary["stages"], "events": metrics.get("events")}
+            if job.get("start_delay"):
+                extra["start_delay"] = job["start_delay"]
             recorder.finish(extra)
     except BaseException:
         recorder.abort()
@@ -485,6 +494,7 @@ class CollectOptions:
     instruction: str = "phase"
     perception: str = ""                  # "" = the scenario's backend
     execution_noise: float = 0.0          # m: DART noise on the expert's executed TCP (execution_noise.py)
+    late_start: float = 0.0               # s: the expert's start_delay ~ U(0, late_start) per attempt
     quiet: bool = False                   # no progress bar
 
     @property
@@ -497,7 +507,8 @@ class CollectOptions:
                 "keep_all": self.keep_all, "instruction": self.instruction,
                 "perception": self.perception, "video": dc.asdict(VideoSettings()),
                 "conditions": conditions} | (
-                    {"execution_noise": self.execution_noise} if self.execution_noise else {})
+                    {"execution_noise": self.execution_noise} if self.execution_noise else {}) | (
+                    {"late_start": self.late_start} if self.late_start else {})
 
 
 def check_options(opts: CollectOptions) -> None:
@@ -507,6 +518,8 @@ def check_options(opts: CollectOptions) -> None:
         raise CollectError(f"--workers must be >= 1, got {opts.workers}")
     if not (np.isfinite(opts.execution_noise) and 0.0 <= opts.execution_noise <= 0.05):
         raise CollectError(f"--execution-noise must be in [0, 0.05] m, got {opts.execution_noise}")
+    if not (np.isfinite(opts.late_start) and 0.0 <= opts.late_start <= 30.0):
+        raise CollectError(f"--late-start must be in [0, 30] s, got {opts.late_start}")
     if not (np.isfinite(opts.fps) and opts.fps > 0):
         raise CollectError(f"--fps must be a positive number, got {opts.fps}")
     if not np.isfinite(opts.duration) or opts.duration < 0:
@@ -719,7 +732,16 @@ def _job(opts: CollectOptions, conditions, features, attempt: int, staging: Path
             "duration": opts.duration, "fps": opts.fps, "tail": opts.tail,
             "keep_all": opts.keep_all, "instruction": opts.instruction,
             "perception": opts.perception, "execution_noise": opts.execution_noise, "features": features,
+            "start_delay": late_start_delay(opts.late_start, trial["seed"]),
             "video": dc.asdict(VideoSettings()), "staging": str(staging / f"attempt_{attempt:06d}")}
+
+
+def late_start_delay(late_start: float, trial_seed: int) -> float:
+    """The expert's start delay of one attempt: U(0, ``late_start``) s from its seed."""
+    if late_start <= 0:
+        return 0.0
+    rng = np.random.default_rng([int(trial_seed) & 0xFFFFFFFF, 0x1A7E])
+    return round(float(rng.uniform(0.0, late_start)), 3)
 
 
 def _commit(summary: dict, writer, state: CollectState, result: CollectResult,

@@ -55,6 +55,8 @@ class ExecutionNoiseConfig:
 @dc.dataclass
 class ExpertConfig:
     decision_delay: float = 1.0        # s of stable pointing before moving (SIP's 1.0 s)
+    start_delay: float = 0.0           # s more before the grasp starts, pointing or not (a slow
+                                       # demonstrator: late-start demonstrations, collect --late-start)
     reaction_delay: float = 0.3        # s after the palm opens
     velocity_scale: float = 0.8        # of the arm's velocity limits
     acceleration_scale: float = 0.5

@@ -7,7 +7,9 @@ policies emit, and go through the chunk smoother and the safety filter.
 
 Stages (``ExpertStage``):
 
-  WAIT      until the human has pointed for ``decision_delay`` s
+  WAIT      until the human has pointed for ``decision_delay`` s, then
+            ``start_delay`` s more (0 by default; whatever the hand does
+            meanwhile: a slow demonstrator's late start)
   GRASP     free move to the pre-grasp pose above the target, straight
             descent, close, lift, rise to the staging pose (the transit
             height over the expected palm, turned for the release; one
@@ -69,6 +71,7 @@ class ExpertBackend(MotionPlanner):
         self._stage_since = 0.0
         self.intended_chunk: ActionChunk | None = None   # what the dataset records (execution_noise.py)
         self._pointing_since: float | None = None
+        self._decided_at: float | None = None
         self._palm_since: float | None = None
 
     # --- decisions -------------------------------------------------------------
@@ -76,9 +79,7 @@ class ExpertBackend(MotionPlanner):
         phase = HumanPhase(int(obs.human_phase or 0))
         stage_before = self.stage
         self.advance_clock(obs)
-        if self.stage == ExpertStage.WAIT and self._stable(phase == HumanPhase.POINTING,
-                                                            obs.time, "_pointing_since",
-                                                            self.config.decision_delay):
+        if self.stage == ExpertStage.WAIT and self._decided(phase, obs.time):
             self.start_plan(self.plan_grasp(obs), obs.time)
             self.stage = ExpertStage.GRASP
         elif self.stage == ExpertStage.GRASP and self.plan_finished:
@@ -108,6 +109,14 @@ class ExpertBackend(MotionPlanner):
         if not self.noise.applies_to(self.stage.name):
             return chunk
         return self.noise.perturb(chunk, self._stage_since)
+
+    def _decided(self, phase: HumanPhase, t: float) -> bool:
+        """The grasp may start: pointing was stable for ``decision_delay`` s at some
+        time d (latched) and ``t >= d + start_delay``."""
+        if self._decided_at is None and self._stable(phase == HumanPhase.POINTING, t,
+                                                     "_pointing_since", self.config.decision_delay):
+            self._decided_at = t
+        return self._decided_at is not None and t - self._decided_at >= self.config.start_delay
 
     def _stable(self, condition: bool, t: float, attr: str, delay: float) -> bool:
         if not condition:

@@ -28,8 +28,18 @@ says it again and never moves.  With L > 0, a held frame k with
 m - L <= k < m whose recorded gesture is the cue the start waited on
 (pointing or open palm, the same gesture at every frame k .. m) gets the
 start's chunk, ``chunk(m)``: it begins at the same pose, so the policy starts
-as soon as it sees the cue.  Every variant gets the same labels (they come
-from the recorded perception, not from the variant's inputs).
+as soon as it sees the cue.
+
+Late starts (``semantic_cue_chunks``, with L > 0 too): a demonstrator that
+starts after the pointing is over (``collect --late-start``) leaves the arm
+at home while the hand rests and the SIP reading of the gesture has arrived.
+Its first start m0, when the SIP text at m0 is not the base instruction,
+gives ``chunk(m0)`` to every held frame before it since that text arrived:
+the recorded wait was the demonstrator's slowness, and what tells a policy
+that missed the gesture to go is the SIP text that outlives it.
+
+Every variant gets the same labels (they come from the recorded perception
+and SIP texts, not from the variant's inputs).
 """
 
 from __future__ import annotations
@@ -137,6 +147,26 @@ def cue_aligned_chunks(chunks: np.ndarray, actions: np.ndarray, gestures: np.nda
     return out
 
 
+def semantic_cue_chunks(chunks: np.ndarray, actions: np.ndarray, sip_texts: list[str],
+                        base_text: str) -> np.ndarray:
+    """Chunks with a late first start's wait relabelled (module docstring, "Late
+    starts"): held frames k < m0 with ``sip_texts[k] == sip_texts[m0] != base_text``
+    get ``chunks[m0]``."""
+    out = chunks.copy()
+    if len(actions) < 3:
+        return out
+    held = np.all(np.abs(np.diff(actions, axis=0)) <= HOLD_TOLERANCE, axis=1)
+    starts = [m for m in range(1, len(actions) - 1) if held[m - 1] and not held[m]]
+    if not starts or sip_texts[starts[0]] == base_text:
+        return out
+    m0 = starts[0]
+    k = m0 - 1
+    while k >= 0 and held[k] and sip_texts[k] == sip_texts[m0]:
+        out[k] = chunks[m0]
+        k -= 1
+    return out
+
+
 def expand_segments(segments: list[list], length: int) -> list[str]:
     """[[first frame, text], ...] runs -> one text per frame."""
     texts = [""] * length
@@ -218,14 +248,16 @@ def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordV
     return {"head": np.stack(heads), "overlay": np.stack(drawn), "wrist": wrist,
             "state": arrays[STATE].astype(np.float32),
             "tokens": np.stack([vocabulary.encode(t, config.max_words) for t in texts]),
-            "chunks": _chunks(arrays, config.horizon, cue_lead_frames)}
+            "chunks": _chunks(reader, e, arrays, config.horizon, cue_lead_frames)}
 
 
-def _chunks(arrays: dict, horizon: int, cue_lead_frames: int) -> np.ndarray:
+def _chunks(reader, e: int, arrays: dict, horizon: int, cue_lead_frames: int) -> np.ndarray:
     chunks = chunk_windows(arrays[ACTION], horizon)
     if cue_lead_frames <= 0:
         return chunks
-    return cue_aligned_chunks(chunks, arrays[ACTION], arrays[HAND_GESTURE], cue_lead_frames)
+    chunks = cue_aligned_chunks(chunks, arrays[ACTION], arrays[HAND_GESTURE], cue_lead_frames)
+    return semantic_cue_chunks(chunks, arrays[ACTION], episode_texts(reader, e, "sip"),
+                               episode_texts(reader, e, "base")[0])
 
 
 def split_episodes(num_episodes: int, val_fraction: float) -> tuple[list[int], list[int]]:

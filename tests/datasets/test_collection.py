@@ -339,6 +339,21 @@ def test_options_default_attempt_limit():
     assert CollectOptions(episodes=2, out=None).attempt_limit == 12
 
 
+def test_late_starts_are_drawn_per_attempt_and_reach_the_expert(capsys):
+    delays = [collection.late_start_delay(8.0, seed) for seed in range(200)]
+    assert min(delays) >= 0.0 and max(delays) <= 8.0 and np.std(delays) > 1.5   # ~U(0, 8)
+    assert collection.late_start_delay(8.0, 7) == collection.late_start_delay(8.0, 7)
+    assert collection.late_start_delay(0.0, 7) == 0.0
+    job = {"trial": {"setting": 1, "target": "peach", "location": "A", "participant": "seen",
+                     "policy": "expert", "seed": 3}, "duration": 0.0, "fps": 10.0, "perception": ""}
+    assert collection.episode_scenario({**job, "start_delay": 2.5}).expert.start_delay == 2.5
+    assert collection.episode_scenario(job).expert.start_delay == 0.0
+    assert "late_start" not in CollectOptions(episodes=1, out=None).recorded_config([])
+    assert CollectOptions(episodes=1, out=None, late_start=6.0).recorded_config([])["late_start"] == 6.0
+    assert collect.main(["--episodes", "1", "--out", "unused", "--late-start", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --late-start must be in [0, 30] s, got -1.0"
+
+
 def test_execution_noise_reaches_the_expert_and_must_stay_small(capsys):
     job = {"trial": {"setting": 1, "target": "peach", "location": "A", "participant": "seen",
                      "policy": "expert", "seed": 3}, "duration": 0.0, "fps": 10.0, "perception": "",

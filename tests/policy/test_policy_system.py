@@ -136,6 +136,27 @@ def test_expert_waits_for_stable_pointing_then_plans_from_the_tcp(scenario_and_p
     assert chunk.gripper[0] == pytest.approx(0.1)
 
 
+def test_a_late_expert_starts_start_delay_after_deciding_whatever_the_hand_does(scenario_and_plant):
+    import dataclasses as dc
+
+    from give_drake.policy.config import ExpertConfig
+    from give_drake.policy.policy_system import PolicyObservation
+    scenario, _ = scenario_and_plant
+    expert = ExpertBackend(scenario, PolicyConfig(), dc.replace(ExpertConfig(), start_delay=2.0))
+    arm = ArmModel("right")
+    fruits = {p.name: RigidTransform([*scenario.object_xy(p), 0.755]) for p in scenario.objects}
+
+    def act(t, phase):
+        return expert.act(PolicyObservation(time=t, arm_q=arm.q_home, arm_v=np.zeros(6),
+                                            object_poses=fruits, human_phase=phase, palm=PalmState()))
+
+    act(0.5, HumanPhase.POINTING)
+    assert act(1.5, HumanPhase.POINTING).is_empty                   # decided at 1.5 s
+    assert act(2.5, HumanPhase.LOWERED).is_empty                    # the hand goes down
+    assert act(3.4, HumanPhase.LOWERED).is_empty and expert.stage == ExpertStage.WAIT
+    assert not act(3.5, HumanPhase.LOWERED).is_empty and expert.stage == ExpertStage.GRASP
+
+
 def test_the_expert_perturbs_only_what_it_executes_while_delivering(scenario_and_plant):
     """With execution noise (DART) the expert executes an offset chunk while
     delivering and keeps the plan's own chunk as ``intended_chunk`` (what

@@ -16,6 +16,7 @@ from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary
 from give_drake.common.hand_types import GESTURES
 from give_drake.training.flow_data import (FlowDataError, chunk_windows, cue_aligned_chunks,
+                                           semantic_cue_chunks,
                                            episode_texts, load_samples, split_episodes)
 from give_drake.training.train_flow import (TrainError, TrainOptions, Trainer, color_jitter,
                                             jitter_matrices, random_shift, train)
@@ -67,6 +68,24 @@ def test_cue_aligned_chunks_start_where_the_cue_is_visible():
     lead_one = cue_aligned_chunks(chunks, actions, gestures, 1)
     np.testing.assert_array_equal(lead_one[8], chunks[9])
     np.testing.assert_array_equal(lead_one[7], chunks[7])
+
+
+def test_a_late_start_is_labelled_from_the_sip_arrival():
+    ramp = np.maximum(np.arange(24.0) - 11.0, 0.0)                 # holds to 11, then moves
+    actions = np.minimum(ramp, 4.0)[:, None] * np.ones((1, 2))     # holds 15-18 (carrying) ...
+    actions[19:] += np.arange(1.0, 6.0)[:, None]                    # ... and moves again at 18
+    base, sip = "pick it", "pick it. Gesture: pointing"
+    texts = [base] * 5 + [sip] * 19                                 # the SIP arrives at 5
+    chunks = chunk_windows(actions, 4)
+    late = semantic_cue_chunks(chunks, actions, texts, base)
+    for k in range(5, 11):                    # home, the SIP read: the first start's chunk
+        np.testing.assert_array_equal(late[k], chunks[11])
+    for k in [*range(5), *range(11, 24)]:     # before the SIP, the start, the later hold
+        np.testing.assert_array_equal(late[k], chunks[k])
+    assert not np.array_equal(chunks[10], chunks[11])
+    assert not np.array_equal(chunks[16], chunks[18])
+    on_time = semantic_cue_chunks(chunks, actions, [base] * 12 + [sip] * 12, base)
+    np.testing.assert_array_equal(on_time, chunks)   # started before the SIP came: kept
 
 
 def test_training_with_a_cue_lead_learns_the_start_early(tmp_path):
