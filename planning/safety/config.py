@@ -148,6 +148,8 @@ class GripperInterlockConfig:
     max_width: float = 0.10          # m, full opening
     open_tolerance: float = 0.002    # m of opening ignored (noise)
     hold_width_min: float = 0.01     # m
+    release_max_height: float = 0.15 # m: the TCP at most this high over the palm to release (the
+                                     # funnel reaches higher; a fruit let go there falls, not lands)
     squeeze_tolerance: float = 0.003 # m
     guard_jaws: bool = True          # no closing while part of the person is between the pads (jaws.py)
     jaws_margin: float = 0.01        # m: a human sphere this near the space between the pads is in it

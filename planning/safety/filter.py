@@ -555,7 +555,8 @@ class SafetyFilter:
         v = np.minimum(np.maximum(result.x[:NV], box_lo), box_hi)
         gripper, blocked = self.interlock.apply(
             float(inputs.gripper_command), memory.gripper, context.holding,
-            in_release_zone(state.spheres.tcp_position, palm, context.funnel))
+            in_release_zone(state.spheres.tcp_position, palm, context.funnel,
+                            cfg.gripper_interlock.release_max_height))
         gripper, close_blocked = self.interlock.limit_closing(
             gripper, memory.gripper, float(inputs.gripper_state),
             self._person_in_jaws(state, context, gripper < memory.gripper))

@@ -2,8 +2,10 @@
 
 While an object is held, the gripper may open beyond its last commanded
 width (a release) only when the held object's point (the TCP) is inside the
-release funnel over a valid, open palm; otherwise the last command is kept,
-so the grip force stays.  Opening an empty gripper is always allowed.
+release funnel over a valid, open palm and at most ``release_max_height``
+above it (the funnel's top is higher: its rows guide the descent, but a
+fruit let go 25 cm up falls onto the hand); otherwise the last command is
+kept, so the grip force stays.  Opening an empty gripper is always allowed.
 
 No gripping a person: while part of the person is between the finger pads
 (``planning.safety.jaws``), the gripper may open but not close; a closing
@@ -31,8 +33,11 @@ def is_holding(last_command: float, measured: float, delivering: bool,
     return bool(delivering or squeezing)
 
 
-def in_release_zone(tcp: np.ndarray, palm: PalmState, funnel: ReleaseFunnel | None) -> bool:
-    return bool(funnel is not None and palm.valid and palm.is_open and funnel.contains(tcp))
+def in_release_zone(tcp: np.ndarray, palm: PalmState, funnel: ReleaseFunnel | None,
+                    max_height: float = np.inf) -> bool:
+    if funnel is None or not (palm.valid and palm.is_open) or not funnel.contains(tcp):
+        return False
+    return funnel.height_and_lateral(tcp)[0] <= max_height
 
 
 class GripperInterlock:

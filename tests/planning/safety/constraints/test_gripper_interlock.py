@@ -61,6 +61,9 @@ def test_release_only_over_an_open_palm(arm):
     assert closed_palm.gripper == 0.0 and closed_palm.diagnostics.gripper_blocked
     beside = release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True))
     assert beside.gripper == 0.0
+    high = release_step(arm, PalmState(tcp - [0, 0, 0.19], UP, True, True))   # in the funnel, 19 cm up
+    assert high.gripper == 0.0 and high.diagnostics.gripper_blocked
+    assert release_step(arm, PalmState(tcp - [0, 0, 0.145], UP, True, True)).gripper == 0.1
     assert release_step(arm, PalmState(tcp - [0, 0.2, 0.12], UP, True, True), enabled=False).gripper == 0.1
 
 
