@@ -125,20 +125,27 @@ def chunk_windows(actions: np.ndarray, horizon: int) -> np.ndarray:
     return np.ascontiguousarray(windows.transpose(0, 2, 1)).astype(np.float32)
 
 
+def held_frames_and_starts(actions: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """(held, starts) of (N, A) actions: held[k] when a_{k+1} = a_k (N - 1 entries);
+    a start m is a held frame after which the action changes (a_m = a_{m-1},
+    a_{m+1} != a_m)."""
+    held = np.all(np.abs(np.diff(actions, axis=0)) <= HOLD_TOLERANCE, axis=1)
+    return held, [m for m in range(1, len(actions) - 1) if held[m - 1] and not held[m]]
+
+
 def cue_aligned_chunks(chunks: np.ndarray, actions: np.ndarray, gestures: np.ndarray,
                        lead_frames: int) -> np.ndarray:
     """Chunks with each start's lead relabelled (module docstring, "Cue-aligned starts").
 
     ``actions`` (N, A), ``chunks`` = ``chunk_windows(actions, H)``, ``gestures`` (N,)
-    indices into ``GESTURES``.  A start m is a held frame (a_m = a_{m-1}) after which
-    the action changes (a_{m+1} != a_m)."""
+    indices into ``GESTURES``; starts as in ``held_frames_and_starts``."""
     out = chunks.copy()
     if lead_frames <= 0 or len(actions) < 3:
         return out
-    held = np.all(np.abs(np.diff(actions, axis=0)) <= HOLD_TOLERANCE, axis=1)  # a_{k+1} = a_k
+    held, starts = held_frames_and_starts(actions)
     cues = [GESTURES.index(g) for g in CUE_GESTURES]
-    for m in range(1, len(actions) - 1):
-        if not (held[m - 1] and not held[m]) or int(gestures[m]) not in cues:
+    for m in starts:
+        if int(gestures[m]) not in cues:
             continue
         k = m - 1
         while k >= max(0, m - lead_frames) and held[k] and gestures[k] == gestures[m]:
@@ -155,8 +162,7 @@ def semantic_cue_chunks(chunks: np.ndarray, actions: np.ndarray, sip_texts: list
     out = chunks.copy()
     if len(actions) < 3:
         return out
-    held = np.all(np.abs(np.diff(actions, axis=0)) <= HOLD_TOLERANCE, axis=1)
-    starts = [m for m in range(1, len(actions) - 1) if held[m - 1] and not held[m]]
+    held, starts = held_frames_and_starts(actions)
     if not starts or sip_texts[starts[0]] == base_text:
         return out
     m0 = starts[0]
