@@ -343,7 +343,8 @@ def episode_scenario(job: dict):
         scenario.perception.backend = job["perception"]
     if job.get("execution_noise"):
         scenario.expert.execution_noise.std = job["execution_noise"]
-    scenario.expert.start_delay = job.get("start_delay", 0.0)
+    if job.get("start_delay"):                            # else the scenario's own
+        scenario.expert.start_delay = job["start_delay"]
     return scenario
 
 
