@@ -135,7 +135,8 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
     builder.Connect(station.GetOutputPort("head_rgb"), hand.GetInputPort("rgb_image"))
     builder.Connect(station.GetOutputPort("head_depth"), hand.GetInputPort("depth_image"))
     builder.Connect(station.GetOutputPort("body_poses"), hand.GetInputPort("body_poses"))
-    vgp = builder.AddNamedSystem("visual_prompt", VisualPromptSystem(scenario.vgp, info, X_WC))
+    vgp = builder.AddNamedSystem("visual_prompt", VisualPromptSystem(
+        scenario.vgp, info, X_WC, frame_period=perception.update_period))
     builder.Connect(station.GetOutputPort("head_rgb"), vgp.GetInputPort("rgb_image"))
     builder.Connect(station.GetOutputPort("head_depth"), vgp.GetInputPort("depth_image"))
     builder.Connect(hand.GetOutputPort("hand_observation"), vgp.GetInputPort("hand_observation"))

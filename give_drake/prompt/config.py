@@ -153,6 +153,13 @@ class VgpConfig:
     object_window_px: int = 60            # half size of the search window around the hit
     object_depth_step_m: float = 0.01     # depth continuity between neighbouring pixels
     object_min_height_m: float = 0.008    # above the table plane: part of an object
+    # Target mark (prompt/target_mark.py, beyond the paper): a ring at the median end
+    # of the latest pointing run, kept this long after its last ray; 0: off.
+    target_mark_hold_s: float = 0.0
+    target_mark_gap_s: float = 1.0        # a longer break in the rays starts a new run
+    target_mark_min_rays: int = 3         # ends a run needs before it is marked
+    target_mark_radius: int = 20          # px at the camera's resolution
+    target_mark_thickness: int = 4
 
     def __post_init__(self):
         validate_config(self)
@@ -175,3 +182,15 @@ def validate_config(config: VgpConfig) -> None:
         raise ValueError("VgpConfig.ray_step_m and ray_max_length_m must be > 0")
     if math.hypot(*config.table_normal) < 1e-9:
         raise ValueError("VgpConfig.table_normal must be non-zero")
+    _validate_target_mark(config)
+
+
+def _validate_target_mark(config: VgpConfig) -> None:
+    if not config.target_mark_hold_s >= 0:
+        raise ValueError(f"VgpConfig.target_mark_hold_s must be >= 0 (0: off), "
+                         f"got {config.target_mark_hold_s}")
+    if not config.target_mark_gap_s > 0:
+        raise ValueError(f"VgpConfig.target_mark_gap_s must be > 0, got {config.target_mark_gap_s}")
+    for name in ("target_mark_min_rays", "target_mark_radius", "target_mark_thickness"):
+        if int(getattr(config, name)) < 1:
+            raise ValueError(f"VgpConfig.{name} must be >= 1, got {getattr(config, name)}")

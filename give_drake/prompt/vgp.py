@@ -45,6 +45,7 @@ import numpy as np
 from give_drake.common.hand_types import HAND_BONES, NUM_KEYPOINTS, HandObservation
 from give_drake.common.camera import CameraIntrinsics
 from give_drake.prompt.config import TABLE_FRAMES, VGP_MODES, VgpConfig, validate_config
+from give_drake.prompt.target_mark import draw_target_mark
 
 INDEX_MCP, INDEX_PIP, INDEX_DIP, INDEX_TIP = 5, 6, 7, 8
 INDEX_CHAIN = (INDEX_MCP, INDEX_PIP, INDEX_DIP, INDEX_TIP)
@@ -477,12 +478,17 @@ def check_image(image: np.ndarray) -> None:
 
 
 def draw_prompt(image: np.ndarray, obs: HandObservation, ray: RayResult,
-                config: VgpConfig) -> None:
-    """Draw the visual prompt onto ``image`` in place: the ray first, then the
-    skeleton over it so the finger stays visible.  Nothing for mode none or an
-    absent hand."""
+                config: VgpConfig, mark_px=None) -> None:
+    """Draw the visual prompt onto ``image`` in place: the target mark
+    (``target_mark.py``; None: none) under everything, the ray, then the
+    skeleton over it so the finger stays visible.  Nothing for mode none; only
+    the mark for an absent hand."""
     check_image(image)
-    if config.mode == "none" or not obs.hand_present:
+    if config.mode == "none":
+        return
+    draw_target_mark(image, mark_px, config.target_mark_radius, config.target_mark_thickness,
+                     _colour(config.ray_color, image.shape[2]))
+    if not obs.hand_present:
         return
     draw_ray(image, ray, config)
     draw_skeleton(image, obs, config)

@@ -11,9 +11,16 @@ outputs:
   ray_endpoint_px   vector 3: (u, v, valid)
   ray_hit_W         vector 4: (x, y, z, valid), world frame (needs X_WC)
   ray_hit_C         vector 4: (x, y, z, valid), camera frame
+  target_mark_px    vector 3: (u, v, valid), the target mark (``target_mark.py``)
 
-Stateless: the ray is a cache entry computed from the inputs, shared by the
-three outputs, so a frame is processed once however many ports are read.
+The ray is a cache entry computed from the inputs, shared by the outputs, so a
+frame is processed once however many ports are read.  Stateless unless the
+target mark is on (``VgpConfig.target_mark_hold_s`` > 0): then an abstract
+state keeps the latest pointing run (``TargetMarkMemory``), updated once per
+``frame_period`` with the hand observation of the frame before; the outputs
+add the current frame's ray to it (frames are told apart by the
+observation's time, so each counts once), so the mark drawn with a frame is
+the one the recorded rays up to that frame give at training time.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from give_drake.common.hand_types import HandObservation
+from give_drake.prompt.target_mark import TargetMarkMemory
 from give_drake.prompt.vgp import (CameraIntrinsics, RayResult, VgpConfig, compute_ray, draw_prompt,
                             validate_config)
 
@@ -34,9 +42,11 @@ class VisualPromptSystem(LeafSystem):
     ``camera_info``: a pydrake CameraInfo or a CameraIntrinsics (needed for mode
     depth_adaptive; otherwise only sizes the output's model image).
     ``X_WC``: the head camera's world pose (RigidTransform or 4x4), needed when
-    the table plane is given in the world frame and for ``ray_hit_W``."""
+    the table plane is given in the world frame and for ``ray_hit_W``.
+    ``frame_period``: the hand observation's period (needed for the target mark)."""
 
-    def __init__(self, config: VgpConfig | None = None, camera_info=None, X_WC=None):
+    def __init__(self, config: VgpConfig | None = None, camera_info=None, X_WC=None,
+                 frame_period: float | None = None):
         super().__init__()
         self._config = config or VgpConfig()
         validate_config(self._config)     # YAML loading bypasses __post_init__
@@ -61,13 +71,28 @@ class VisualPromptSystem(LeafSystem):
             "pointing ray", ValueProducer(allocate=lambda: AbstractValue.Make(RayResult()),
                                           calc=self._calc_ray),
             {self._hand.ticket(), self._depth.ticket()})
+        self._mark_state = self._declare_target_mark(frame_period)
+        mark_tickets = ({self.abstract_state_ticket(self._mark_state)}
+                        if self._mark_state is not None else set())
         self.DeclareAbstractOutputPort(
             "augmented_image", lambda: AbstractValue.Make(ImageRgba8U(width, height)),
-            self._calc_image, {self._rgb.ticket(), self._ray_cache.ticket()})
+            self._calc_image, {self._rgb.ticket(), self._ray_cache.ticket(), *mark_tickets})
         self.DeclareVectorOutputPort("ray_endpoint_px", 3, self._calc_endpoint,
                                      {self._ray_cache.ticket()})
         self.DeclareVectorOutputPort("ray_hit_W", 4, self._calc_hit_W, {self._ray_cache.ticket()})
         self.DeclareVectorOutputPort("ray_hit_C", 4, self._calc_hit_C, {self._ray_cache.ticket()})
+        self.DeclareVectorOutputPort("target_mark_px", 3, self._calc_mark,
+                                     {self._ray_cache.ticket(), *mark_tickets})
+
+    def _declare_target_mark(self, frame_period: float | None):
+        if self._config.target_mark_hold_s <= 0:
+            return None
+        if frame_period is None or not frame_period > 0:
+            raise ValueError("VisualPromptSystem: vgp.target_mark_hold_s > 0 needs the "
+                             f"frame_period (> 0), got {frame_period}")
+        state = self.DeclareAbstractState(AbstractValue.Make(TargetMarkMemory()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(frame_period, 0.0, self._absorb_frame)
+        return state
 
     @property
     def config(self) -> VgpConfig:
@@ -92,6 +117,25 @@ class VisualPromptSystem(LeafSystem):
     def _ray(self, context) -> RayResult:
         return self._ray_cache.Eval(context)
 
+    def _memory_with_frame(self, context) -> TargetMarkMemory:
+        """The target mark's memory with the current frame's ray taken in."""
+        memory = context.get_abstract_state(self._mark_state).get_value()
+        obs, ray = self._observation(context), self._ray(context)
+        return memory.observe(obs.time, ray.endpoint_px, self._config.target_mark_gap_s,
+                              self._config.target_mark_min_rays)
+
+    def _absorb_frame(self, context, state) -> None:
+        state.get_mutable_abstract_state(self._mark_state).set_value(
+            self._memory_with_frame(context))
+
+    def _mark(self, context) -> np.ndarray | None:
+        if self._mark_state is None:
+            return None
+        config = self._config
+        return self._memory_with_frame(context).mark_px(
+            self._observation(context).time, config.target_mark_hold_s,
+            config.target_mark_min_rays)
+
     def _calc_image(self, context, output) -> None:
         src = self._rgb.Eval(context)
         image = output.get_mutable_value()
@@ -99,7 +143,8 @@ class VisualPromptSystem(LeafSystem):
             image.resize(src.width(), src.height())
         pixels = image.mutable_data
         pixels[...] = src.data
-        draw_prompt(pixels, self._observation(context), self._ray(context), self._config)
+        draw_prompt(pixels, self._observation(context), self._ray(context), self._config,
+                    self._mark(context))
 
     def _calc_endpoint(self, context, output: BasicVector) -> None:
         ray = self._ray(context)
@@ -107,6 +152,10 @@ class VisualPromptSystem(LeafSystem):
             output.SetFromVector([ray.endpoint_px[0], ray.endpoint_px[1], 1.0])
         else:
             output.SetFromVector([np.nan, np.nan, 0.0])
+
+    def _calc_mark(self, context, output: BasicVector) -> None:
+        mark = self._mark(context)
+        output.SetFromVector([np.nan, np.nan, 0.0] if mark is None else [mark[0], mark[1], 1.0])
 
     def _calc_hit_W(self, context, output: BasicVector) -> None:
         output.SetFromVector(_point_with_flag(self._ray(context).hit_W))

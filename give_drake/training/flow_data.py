@@ -38,8 +38,20 @@ gives ``chunk(m0)`` to every held frame before it since that text arrived:
 the recorded wait was the demonstrator's slowness, and what tells a policy
 that missed the gesture to go is the SIP text that outlives it.
 
+Target mark (``FlowPolicyConfig.target_mark_hold_s`` > 0, beyond the paper):
+the ring that ``prompt/target_mark.py`` keeps at the end of the latest
+pointing run is redrawn from the recorded rays, frame by frame, as the
+run-time VisualPromptSystem draws it (a run-time scenario sets
+``vgp.target_mark_hold_s`` to the same value; the flow backend checks).
+With L > 0 too, a late first start (its gesture no longer a cue) whose
+frame shows the mark also gives ``chunk(m0)`` to the held frames before it
+back to the end of the cue gesture, where the mark is shown
+(``mark_cue_chunks``): the pointing is over, the ring still shows the target,
+and the wait was the demonstrator's slowness.
+
 Every variant gets the same labels (they come from the recorded perception
-and SIP texts, not from the variant's inputs).
+and SIP texts, not from the variant's inputs), except the mark's relabel,
+which only variants drawing the mark get.
 """
 
 from __future__ import annotations
@@ -54,6 +66,7 @@ from give_drake.common.dataset_keys import (ACTION, HAND_CONFIDENCE, HAND_GESTUR
 from give_drake.common.hand_types import GESTURES, NUM_KEYPOINTS, HandObservation
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary, resize_rgb
+from give_drake.prompt.target_mark import marks_over_frames
 from give_drake.prompt.vgp import RayResult, VgpConfig, draw_prompt
 
 RAY_FEATURES = {"ray": RAY_FIXED_K, "depth_adaptive": RAY_ADAPTIVE}
@@ -110,12 +123,26 @@ def recorded_ray(arrays: dict, k: int, overlay: str, obs: HandObservation) -> Ra
 
 
 def variant_head_image(raw: np.ndarray, obs: HandObservation, ray: RayResult, overlay: str,
-                       size: tuple[int, int], vgp: VgpConfig | None = None) -> np.ndarray:
-    """The head image a variant sees: the overlay drawn on the raw frame, resized."""
+                       size: tuple[int, int], vgp: VgpConfig | None = None,
+                       mark_px=None) -> np.ndarray:
+    """The head image a variant sees: the overlay (and target mark) drawn on the
+    raw frame, resized."""
     image = np.ascontiguousarray(raw[:, :, :3]).copy()
     config = dc.replace(vgp or VgpConfig(), mode=overlay)
-    draw_prompt(image, obs, ray, config)
+    draw_prompt(image, obs, ray, config, mark_px)
     return resize_rgb(image, size)
+
+
+def recorded_marks(arrays: dict, overlay: str, vgp: VgpConfig, fps: float) -> list:
+    """Every frame's target mark (``prompt/target_mark.py``) from the recorded
+    rays of this overlay; all None when the mark is off or the overlay has no ray."""
+    key = RAY_FEATURES.get(overlay)
+    n = len(arrays[ACTION])
+    if key is None or vgp.target_mark_hold_s <= 0:
+        return [None] * n
+    ends = [(u, v) if valid >= 0.5 else None for u, v, valid in arrays[key]]
+    return marks_over_frames(ends, fps, vgp.target_mark_hold_s, vgp.target_mark_gap_s,
+                             vgp.target_mark_min_rays)
 
 
 def chunk_windows(actions: np.ndarray, horizon: int) -> np.ndarray:
@@ -168,6 +195,27 @@ def semantic_cue_chunks(chunks: np.ndarray, actions: np.ndarray, sip_texts: list
     m0 = starts[0]
     k = m0 - 1
     while k >= 0 and held[k] and sip_texts[k] == sip_texts[m0]:
+        out[k] = chunks[m0]
+        k -= 1
+    return out
+
+
+def mark_cue_chunks(chunks: np.ndarray, actions: np.ndarray, gestures: np.ndarray,
+                    marked: np.ndarray) -> np.ndarray:
+    """Chunks with a late first start's wait relabelled from the target mark
+    (module docstring, "Target mark"): when the gesture at the first start m0
+    is not a cue and the mark is shown at m0, the held frames k < m0 back to
+    the last cue frame, all with the mark shown, get ``chunks[m0]``."""
+    out = chunks.copy()
+    if len(actions) < 3:
+        return out
+    held, starts = held_frames_and_starts(actions)
+    cues = [GESTURES.index(g) for g in CUE_GESTURES]
+    if not starts or int(gestures[starts[0]]) in cues or not marked[starts[0]]:
+        return out
+    m0 = starts[0]
+    k = m0 - 1
+    while k >= 0 and held[k] and marked[k] and int(gestures[k]) not in cues:
         out[k] = chunks[m0]
         k -= 1
     return out
@@ -238,6 +286,8 @@ def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordV
     overlay = config.variant_inputs.overlay
     arrays = reader.episode_arrays(e)
     raw_head = reader.decode_video(e, HEAD)
+    vgp = dc.replace(vgp or VgpConfig(), target_mark_hold_s=config.target_mark_hold_s)
+    marks = recorded_marks(arrays, overlay, vgp, reader.fps)
     heads, drawn = [], []
     for k, raw in enumerate(raw_head):
         plain = resize_rgb(raw, config.head_size)
@@ -247,21 +297,24 @@ def _episode_samples(reader, e: int, config: FlowPolicyConfig, vocabulary: WordV
             continue
         obs = hand_observation(arrays, k)
         heads.append(variant_head_image(raw, obs, recorded_ray(arrays, k, overlay, obs),
-                                        overlay, config.head_size, vgp))
+                                        overlay, config.head_size, vgp, marks[k]))
         drawn.append(np.any(heads[-1] != plain, axis=-1))
     wrist = np.stack([resize_rgb(w, config.wrist_size) for w in reader.decode_video(e, WRIST)])
     texts = episode_texts(reader, e, config.variant_inputs.instruction)
     return {"head": np.stack(heads), "overlay": np.stack(drawn), "wrist": wrist,
             "state": arrays[STATE].astype(np.float32),
             "tokens": np.stack([vocabulary.encode(t, config.max_words) for t in texts]),
-            "chunks": _chunks(reader, e, arrays, config.horizon, cue_lead_frames)}
+            "chunks": _chunks(reader, e, arrays, config.horizon, cue_lead_frames, marks)}
 
 
-def _chunks(reader, e: int, arrays: dict, horizon: int, cue_lead_frames: int) -> np.ndarray:
+def _chunks(reader, e: int, arrays: dict, horizon: int, cue_lead_frames: int,
+            marks: list) -> np.ndarray:
     chunks = chunk_windows(arrays[ACTION], horizon)
     if cue_lead_frames <= 0:
         return chunks
     chunks = cue_aligned_chunks(chunks, arrays[ACTION], arrays[HAND_GESTURE], cue_lead_frames)
+    marked = np.array([m is not None for m in marks])
+    chunks = mark_cue_chunks(chunks, arrays[ACTION], arrays[HAND_GESTURE], marked)
     return semantic_cue_chunks(chunks, arrays[ACTION], episode_texts(reader, e, "sip"),
                                episode_texts(reader, e, "base")[0])
 

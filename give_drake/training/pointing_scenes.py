@@ -47,7 +47,8 @@ def _pointing_diagram(scenario):
     X_WC, info = head_camera_pose_and_info(scenario, plant)
     hand = builder.AddSystem(HandGestureSystem(scenario.perception, X_WC, info, plant=plant,
                                                human_instance=human))
-    vgp = builder.AddSystem(VisualPromptSystem(scenario.vgp, info, X_WC))
+    vgp = builder.AddSystem(VisualPromptSystem(scenario.vgp, info, X_WC,
+                                               frame_period=scenario.perception.update_period))
     for port, system in (("rgb_image", hand), ("rgb_image", vgp)):
         builder.Connect(station.GetOutputPort("head_rgb"), system.GetInputPort(port))
     for system in (hand, vgp):

@@ -37,10 +37,10 @@ def scenario_and_plant(fruit_plant):
     return scenario, fruit_plant
 
 
-def _checkpoint(tmp_path, variant="give"):
-    config = FlowPolicyConfig(variant=variant, **SMALL)
+def _checkpoint(tmp_path, variant="give", target_mark_hold_s=0.0):
+    config = FlowPolicyConfig(variant=variant, target_mark_hold_s=target_mark_hold_s, **SMALL)
     vocab = WordVocabulary.build([BASE, "Gesture: pointing. Task: pick."])
-    path = tmp_path / f"{variant}.pt"
+    path = tmp_path / f"{variant}_{target_mark_hold_s:g}.pt"
     save_checkpoint(path, FlowPolicy(config, vocab.size, TCP_STATS), vocab, BASE, half=True)
     return path
 
@@ -163,6 +163,21 @@ def test_a_scenario_drawing_another_overlay_is_refused(scenario_and_plant, tmp_p
         make_backend(plant, scenario, _flow("no/such.pt"))
 
 
+def test_a_scenario_drawing_another_target_mark_is_refused(scenario_and_plant, tmp_path):
+    scenario, plant = scenario_and_plant
+    assert scenario.vgp.target_mark_hold_s == 0.0
+    marked = _flow(_checkpoint(tmp_path, target_mark_hold_s=30.0))
+    with pytest.raises(ValueError, match=r"target_mark_hold_s 30, but the scenario draws 0 "
+                                         r"\(add --set vgp.target_mark_hold_s=30\)"):
+        make_backend(plant, scenario, marked)
+    make_backend(plant, dc.replace(scenario, vgp=dc.replace(scenario.vgp, target_mark_hold_s=30.0)),
+                 marked)
+    with pytest.raises(ValueError, match="target_mark_hold_s 0, but the scenario draws 30"):
+        make_backend(plant, dc.replace(scenario, vgp=dc.replace(scenario.vgp,
+                                                                target_mark_hold_s=30.0)),
+                     _flow(_checkpoint(tmp_path)))
+
+
 def test_the_diagram_gives_the_flow_backend_no_privileged_input(tmp_path):
     from give_drake.diagram.builder import MakeGiveDiagram
 
@@ -176,6 +191,17 @@ def test_the_diagram_gives_the_flow_backend_no_privileged_input(tmp_path):
         assert not policy.GetInputPort(port).HasValue(context), port
     for port in ("augmented_image", "wrist_image", "robot_state", "instruction", "arm_state"):
         assert policy.GetInputPort(port).HasValue(context), port
+    assert give.system("visual_prompt").num_abstract_states() == 0
+
+
+def test_a_marked_checkpoint_runs_in_a_diagram_that_keeps_the_mark(tmp_path):
+    from give_drake.diagram.builder import MakeGiveDiagram
+
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    scenario.vgp.mode, scenario.vgp.target_mark_hold_s = "ray", 30.0
+    scenario.policy = _flow(_checkpoint(tmp_path, target_mark_hold_s=30.0))
+    vgp = MakeGiveDiagram(scenario).system("visual_prompt")
+    assert vgp.num_abstract_states() == 1
 
 
 def test_a_negative_noise_scale_is_refused(tmp_path):

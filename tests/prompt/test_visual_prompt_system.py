@@ -1,14 +1,18 @@
 """VisualPromptSystem: ports, outputs equal the pure VGP functions, caching."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U
 
 from give_drake.bench.prompt import look_at_pose, paint_finger_depth, pointing_finger_W, render_depth
 from give_drake.common.hand_types import NUM_KEYPOINTS, HandObservation
-from give_drake.prompt.vgp import CameraIntrinsics, VgpConfig, augment_image
+from give_drake.prompt.target_mark import marks_over_frames
+from give_drake.prompt.vgp import CameraIntrinsics, VgpConfig, augment_image, fixed_k_ray
 from give_drake.prompt.visual_prompt_system import VisualPromptSystem
 
 CAMERA = CameraInfo(640, 480, np.radians(73.51))
@@ -49,7 +53,8 @@ def test_ports():
         ["rgb_image", "hand_observation", "depth_image"]
     outputs = {system.get_output_port(i).get_name(): system.get_output_port(i)
                for i in range(system.num_output_ports())}
-    assert set(outputs) == {"augmented_image", "ray_endpoint_px", "ray_hit_W", "ray_hit_C"}
+    assert set(outputs) == {"augmented_image", "ray_endpoint_px", "ray_hit_W", "ray_hit_C",
+                            "target_mark_px"}
     assert outputs["ray_endpoint_px"].size() == 3
     assert outputs["ray_hit_W"].size() == 4 and outputs["ray_hit_C"].size() == 4
 
@@ -146,3 +151,44 @@ def test_config_loads_from_yaml_and_is_validated_by_the_system():
     bad = yaml_load_typed(schema=VgpConfig, data="mode: sparkles\n")   # loader skips __post_init__
     with pytest.raises(ValueError, match="mode"):
         VisualPromptSystem(bad)
+
+
+def test_the_target_mark_is_the_replay_of_the_frames_rays():
+    """Stepped like the diagram (hand updates 5 ms after each 10 Hz tick), the mark
+    is what training's replay of the same rays gives, frame by frame."""
+    config = VgpConfig(mode="ray", target_mark_hold_s=1.5)
+    system = VisualPromptSystem(config, camera_info=CAMERA, frame_period=0.1)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    pointing, _ = finger_scene()
+    rgb = rgb_image()
+    ends, marks, images = [], [], []
+    for k in range(40):
+        t = 0.1 * k + 0.005
+        obs = (dc.replace(pointing, keypoints_px=pointing.keypoints_px + 3.0 * (k % 3), time=t)
+               if 5 <= k < 15 else HandObservation(time=t))
+        fixed(system, context, obs, rgb)
+        simulator.AdvanceTo(t + 0.05)
+        ends.append(fixed_k_ray(obs, config).endpoint_px)
+        marks.append(system.GetOutputPort("target_mark_px").Eval(context).copy())
+        images.append(system.GetOutputPort("augmented_image").Eval(context).data.copy())
+    replay = marks_over_frames(ends, 10.0, config.target_mark_hold_s, config.target_mark_gap_s,
+                               config.target_mark_min_rays)
+    for k, (mark, expected) in enumerate(zip(marks, replay)):
+        assert bool(mark[2]) == (expected is not None), k
+        if expected is not None:
+            np.testing.assert_allclose(mark[:2], expected, err_msg=str(k))
+    assert [k for k, m in enumerate(marks) if m[2]] == list(range(7, 30))   # 3rd ray .. 1.5 s on
+    hand_gone = np.any(images[20] != rgb.data, axis=-1)      # only the ring is drawn
+    u, v = marks[20][:2]
+    ring = np.argwhere(hand_gone)
+    radii = np.hypot(ring[:, 1] - u, ring[:, 0] - v)
+    assert len(ring) > 0 and np.all(np.abs(radii - config.target_mark_radius) < 5)   # AA edge
+    np.testing.assert_array_equal(images[35], rgb.data)       # expired
+
+
+def test_the_target_mark_needs_the_frame_period():
+    with pytest.raises(ValueError, match="frame_period"):
+        VisualPromptSystem(VgpConfig(mode="ray", target_mark_hold_s=2.0), camera_info=CAMERA)
+    system = VisualPromptSystem(VgpConfig(mode="ray"), camera_info=CAMERA)   # off: stateless
+    assert system.num_abstract_states() == 0

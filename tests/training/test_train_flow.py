@@ -15,8 +15,10 @@ from give_drake.policy.flow.checkpoint import load_policy
 from give_drake.policy.flow.configuration_flow import FlowPolicyConfig
 from give_drake.policy.flow.processor_flow import WordVocabulary
 from give_drake.common.hand_types import GESTURES
+from give_drake.common.dataset_keys import ACTION, RAY_FIXED_K
+from give_drake.prompt.vgp import VgpConfig
 from give_drake.training.flow_data import (FlowDataError, chunk_windows, cue_aligned_chunks,
-                                           semantic_cue_chunks,
+                                           semantic_cue_chunks, recorded_marks, mark_cue_chunks,
                                            episode_texts, load_samples, split_episodes)
 from give_drake.training.train_flow import (TrainError, TrainOptions, Trainer, color_jitter,
                                             jitter_matrices, random_shift, train)
@@ -86,6 +88,23 @@ def test_a_late_start_is_labelled_from_the_sip_arrival():
     assert not np.array_equal(chunks[16], chunks[18])
     on_time = semantic_cue_chunks(chunks, actions, [base] * 12 + [sip] * 12, base)
     np.testing.assert_array_equal(on_time, chunks)   # started before the SIP came: kept
+
+
+def test_a_late_start_is_labelled_from_the_end_of_the_pointing_while_the_mark_shows():
+    actions = np.minimum(np.maximum(np.arange(24.0) - 14.0, 0.0), 4.0)[:, None] * np.ones((1, 2))
+    pointing, none = GESTURES.index("pointing"), GESTURES.index("none")
+    gestures = np.array([none] * 3 + [pointing] * 6 + [none] * 15)   # points 3-8, starts at 14
+    marked = np.array([False] * 5 + [True] * 19)
+    chunks = chunk_windows(actions, 4)
+    late = mark_cue_chunks(chunks, actions, gestures, marked)
+    for k in range(9, 14):                   # hand down, ring shown, arm home: go
+        np.testing.assert_array_equal(late[k], chunks[14])
+    for k in [*range(9), *range(14, 24)]:    # the pointing itself keeps its labels
+        np.testing.assert_array_equal(late[k], chunks[k])
+    unmarked = mark_cue_chunks(chunks, actions, gestures, np.zeros(24, bool))
+    np.testing.assert_array_equal(unmarked, chunks)
+    on_cue = mark_cue_chunks(chunks, actions, np.full(24, pointing), marked)
+    np.testing.assert_array_equal(on_cue, chunks)    # started while pointing: cue_aligned's
 
 
 def test_training_with_a_cue_lead_learns_the_start_early(tmp_path):
@@ -184,6 +203,31 @@ def test_samples_mark_the_overlay_pixels_the_variant_drew(dataset):
     assert give.overlay.shape == give.head.shape[:3] and give.overlay.any()
     assert not baseline.overlay.any()
     assert "overlay" in give.batch(np.array([0, 1]))
+
+
+def test_the_target_mark_is_drawn_from_the_third_ray_on(dataset):
+    reader = open_reader(dataset)
+    vocab = WordVocabulary.build([BASE, SIP])
+    config = FlowPolicyConfig(variant="give", head_size=(48, 64), horizon=4)
+    plain = load_samples(reader, [0], config, vocab).head
+    marked = load_samples(reader, [0], dc_replace(config, target_mark_hold_s=30.0), vocab).head
+    differs = [not np.array_equal(a, b) for a, b in zip(plain, marked)]
+    assert differs == [False, False] + [True] * 18       # every frame has a ray here
+    keypoints = load_samples(reader, [0], dc_replace(config, variant="vgp_keypoints",
+                                                     target_mark_hold_s=30.0), vocab).head
+    np.testing.assert_array_equal(keypoints, load_samples(
+        reader, [0], dc_replace(config, variant="vgp_keypoints"), vocab).head)   # no ray, no mark
+
+
+def test_recorded_marks_outlive_the_rays():
+    rays = np.array([[100.0, 50.0, 1.0]] * 5 + [[0.0, 0.0, 0.0]] * 30)
+    arrays = {RAY_FIXED_K: rays, ACTION: np.zeros((35, 10))}
+    marks = recorded_marks(arrays, "ray", VgpConfig(target_mark_hold_s=2.0), fps=10.0)
+    assert [m is not None for m in marks] == [False] * 2 + [True] * 23 + [False] * 10
+    np.testing.assert_allclose(marks[20], [100.0, 50.0])
+    assert all(m is None for m in recorded_marks(arrays, "ray", VgpConfig(), fps=10.0))
+    assert all(m is None for m in recorded_marks(arrays, "keypoints",
+                                                 VgpConfig(target_mark_hold_s=2.0), fps=10.0))
 
 
 def test_random_shift_moves_whole_images():

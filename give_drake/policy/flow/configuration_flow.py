@@ -76,6 +76,9 @@ class FlowPolicyConfig:
     beta_beta: float = 1.0
     tau_max: float = 0.999
     min_std: float = 1e-2                         # floor on normalisation std (units of the data)
+    # The head images' target mark (VgpConfig.target_mark_hold_s, prompt/target_mark.py;
+    # the other mark settings at their defaults): 0 off, as in the paper.
+    target_mark_hold_s: float = 0.0
 
     def __post_init__(self):
         validate_config(self)
@@ -106,6 +109,9 @@ def validate_config(config: FlowPolicyConfig) -> None:
         raise ValueError(f"FlowPolicyConfig.tau_max must be in (0, 1], got {config.tau_max}")
     if config.min_std <= 0:
         raise ValueError(f"FlowPolicyConfig.min_std must be > 0, got {config.min_std}")
+    if not config.target_mark_hold_s >= 0:
+        raise ValueError(f"FlowPolicyConfig.target_mark_hold_s must be >= 0 (0: off), "
+                         f"got {config.target_mark_hold_s}")
 
 
 def config_to_dict(config: FlowPolicyConfig) -> dict:

@@ -19,7 +19,8 @@ the robot never started (the ``give`` net: timeout at 0.5 and 1.0 s, handover at
 1.5 s; BENCHMARKS.md "Flow policy").
 
 The head image must be drawn as the checkpoint was trained: the scenario's
-``vgp.mode`` must be the variant's overlay (checked at construction).
+``vgp.mode`` must be the variant's overlay and ``vgp.target_mark_hold_s`` the
+checkpoint's (checked at construction).
 Inference runs in one torch thread (the process-wide setting) unless
 ``policy.flow.threads`` says otherwise (``give_drake/policy/flow/config.py``).
 """
@@ -66,7 +67,8 @@ def checkpoint_path(text: str) -> Path:
 class FlowBackend:
     """``reset()`` / ``act(observation) -> ActionChunk`` over a flow checkpoint."""
 
-    def __init__(self, path: Path, vgp_mode: str | None = None, seed: int = 0,
+    def __init__(self, path: Path, vgp_mode: str | None = None,
+                 target_mark_hold_s: float | None = None, seed: int = 0,
                  threads: int = 1, euler_steps: int = 0,
                  noise_scale: float = FlowBackendConfig.noise_scale,
                  replan_period: float = FlowBackendConfig.replan_period):
@@ -81,6 +83,12 @@ class FlowBackend:
                              f"trained on vgp.mode '{self.variant.overlay}', but the scenario "
                              f"draws vgp.mode '{vgp_mode}' (add --set vgp.mode="
                              f"{self.variant.overlay})")
+        trained_hold = self.config.target_mark_hold_s
+        if target_mark_hold_s is not None and target_mark_hold_s != trained_hold:
+            raise ValueError(f"policy.checkpoint {path}: its head images were drawn with "
+                             f"vgp.target_mark_hold_s {trained_hold:g}, but the scenario draws "
+                             f"{target_mark_hold_s:g} (add --set vgp.target_mark_hold_s="
+                             f"{trained_hold:g})")
         self.base_instruction = payload["base_instruction"]
         self.step = float(payload.get("action_step", 0.1))
         self.euler_steps = euler_steps or self.config.euler_steps
@@ -152,6 +160,7 @@ def make_flow_backend(plant, scenario, config) -> FlowBackend:
     """The PolicySystem factory: ``policy.flow`` (FlowBackendConfig) says which weights."""
     flow = config.flow
     return FlowBackend(checkpoint_path(flow.checkpoint), vgp_mode=scenario.vgp.mode,
+                       target_mark_hold_s=scenario.vgp.target_mark_hold_s,
                        seed=int(scenario.random_seed), threads=flow.threads,
                        euler_steps=flow.euler_steps, noise_scale=flow.noise_scale,
                        replan_period=flow.replan_period)
