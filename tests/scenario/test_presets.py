@@ -17,6 +17,7 @@ def test_every_preset_loads_and_draws_what_its_checkpoint_was_trained_on(name):
     if scenario.policy.backend == "flow":
         model, _, _ = load_policy(checkpoint_path(scenario.policy.flow.checkpoint))
         assert model.config.variant_inputs.overlay == scenario.vgp.mode
+        assert model.config.target_mark_hold_s == scenario.vgp.target_mark_hold_s
 
 
 def test_user_settings_win_over_the_preset():
