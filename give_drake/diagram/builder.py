@@ -155,6 +155,8 @@ def _add_perception_and_prompt(builder, scenario, station, plant) -> dict:
              "ray_hit_W": vgp.GetOutputPort("ray_hit_W"),
              "instruction": sip.GetOutputPort("instruction"),
              "semantic_state": sip.GetOutputPort("semantic_state")}
+    if scenario.vgp.target_mark_hold_s > 0:
+        ports["target_mark_px"] = vgp.GetOutputPort("target_mark_px")
     for name, port in ports.items():
         builder.ExportOutput(port, name)
     if depth_on_demand(scenario):

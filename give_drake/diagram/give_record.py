@@ -5,7 +5,8 @@
   perception  per perception tick: time, the human's true phase, detected gesture
               and its confidence, whether a hand was seen (keypoints go to the
               ``hand.npz`` sidecar, not to JSON)
-  vgp         per tick: the ray's end pixel (u, v) or None, and the grounded object
+  vgp         per tick: the ray's end pixel (u, v) or None, and the grounded object;
+              with the target mark on, also the mark's pixel and its object
   sip         per SIP query: trigger time, gesture, latency, status, the answering
               source and attempts, the reply's fields (object names scrubbed), the
               parsed fields, the instruction the policy then received
@@ -20,6 +21,8 @@ episode.json, with the summary scores against the simulator's truth:
   grounding          the object grounded most often while the human points, and
                      whether it is the true target (plus the fraction of pointing
                      ticks grounded on the target)
+  target mark        (with the mark on) ticks it was shown, the object it marked most
+                     often and whether that is the target
   gesture -> instr.  per delivered SIP query, the time from the human entering the
                      phase whose gesture triggered it (POINTING, PALM_OPEN) to the
                      instruction reaching the policy
@@ -131,6 +134,15 @@ def grounding_summary(vgp: list, target: str) -> dict:
                                 if pointing else None)}
 
 
+def target_mark_summary(vgp: list, target: str) -> dict:
+    """Which object the target mark showed (ticks that recorded one), vs the target."""
+    shown = [f for f in vgp if f.get("mark_px") is not None]
+    most = Counter(f["mark_object"] for f in shown if f["mark_object"]).most_common(1)
+    name = most[0][0] if most else None
+    return {"shown_ticks": len(shown), "first_shown_time": shown[0]["time"] if shown else None,
+            "marked_object": name, "marked_is_target": name == target}
+
+
 def gesture_to_instruction(sip: list, phase_log: list) -> dict:
     """Per delivered query's gesture: seconds from the human entering its phase to
     the instruction (the first delivery per gesture)."""
@@ -173,5 +185,7 @@ def give_section(log: GiveLog, phase_log: list, target: str, perception_on: bool
             "grounding": grounding_summary(log.vgp, target),
             "gesture_to_instruction_s": gesture_to_instruction(log.sip, phase_log),
             "perception_health": perception_health(log.perception, phase_log),
+            **({"target_mark": target_mark_summary(log.vgp, target)}
+               if any("mark_px" in f for f in log.vgp) else {}),
         },
     }

@@ -4,6 +4,7 @@ Ports (every input but ``human_phase`` and ``arm_state`` is optional; a missing
 one leaves its part of the record empty)
   inputs  hand_observation  AbstractValue HandObservation (HandGestureSystem)
           ray_endpoint_px   vector 3 (u, v, valid) (VisualPromptSystem)
+          target_mark_px    vector 3 (u, v, valid), connected only with the target mark on
           augmented_image   ImageRgba8U, the VGP image (read only with a video sink)
           semantic_state    AbstractValue SemanticState (SemanticIntentSystem)
           instruction       AbstractValue str, what the policy receives
@@ -46,6 +47,14 @@ def _rounded(values, digits: int = 4) -> list:
     return np.round(np.asarray(values, float), digits).tolist()
 
 
+def _valid_pixel(port, context) -> tuple[float, float] | None:
+    """(u, v) of a connected (u, v, valid) port, or None."""
+    if not port.HasValue(context):
+        return None
+    u, v, valid = port.Eval(context)
+    return (float(u), float(v)) if valid > 0.5 and np.isfinite(u) and np.isfinite(v) else None
+
+
 class GiveRecorder(LeafSystem):
     def __init__(self, log: GiveLog, period: float, offset: float, sip_period: float,
                  sip_offset: float,
@@ -59,6 +68,7 @@ class GiveRecorder(LeafSystem):
         self._hand = self.DeclareAbstractInputPort("hand_observation",
                                                    AbstractValue.Make(HandObservation()))
         self._ray = self.DeclareVectorInputPort("ray_endpoint_px", 3)
+        self._mark = self.DeclareVectorInputPort("target_mark_px", 3)
         self._augmented = self.DeclareAbstractInputPort("augmented_image",
                                                         AbstractValue.Make(ImageRgba8U()))
         self._semantic = self.DeclareAbstractInputPort("semantic_state",
@@ -92,14 +102,16 @@ class GiveRecorder(LeafSystem):
         return EventStatus.Succeeded()
 
     def _record_ray(self, context, t: float, phase: str) -> None:
-        endpoint = None
-        if self._ray.HasValue(context):
-            u, v, valid = self._ray.Eval(context)
-            if valid > 0.5 and np.isfinite(u) and np.isfinite(v):
-                endpoint = (float(u), float(v))
-        self._log.vgp.append({"time": t, "true_phase": phase,
-                              "endpoint_px": None if endpoint is None else _rounded(endpoint, 1),
-                              "object": grounded_object(endpoint, self._object_pixels(context))})
+        objects = self._object_pixels(context)
+        endpoint = _valid_pixel(self._ray, context)
+        tick = {"time": t, "true_phase": phase,
+                "endpoint_px": None if endpoint is None else _rounded(endpoint, 1),
+                "object": grounded_object(endpoint, objects)}
+        if self._mark.HasValue(context):
+            mark = _valid_pixel(self._mark, context)
+            tick.update(mark_px=None if mark is None else _rounded(mark, 1),
+                        mark_object=grounded_object(mark, objects))
+        self._log.vgp.append(tick)
 
     def _object_pixels(self, context) -> dict:
         poses = self._body_poses.Eval(context)
@@ -187,8 +199,8 @@ def AddGiveRecorder(builder, scenario, station, plant, actor, arm_state_port, pr
         log, period, 2 * scenario.time_step, scenario.prompt.update_period_s, scenario.time_step,
         objects, head_camera_pose(plant), K, plant.get_body_poses_output_port().Allocate(),
         video=video))
-    for name in ("hand_observation", "ray_endpoint_px", "augmented_image", "semantic_state",
-                 "instruction"):
+    for name in ("hand_observation", "ray_endpoint_px", "target_mark_px", "augmented_image",
+                 "semantic_state", "instruction"):
         if name in prompt:
             builder.Connect(prompt[name], recorder.GetInputPort(name))
     builder.Connect(actor.GetOutputPort("phase"), recorder.GetInputPort("human_phase"))

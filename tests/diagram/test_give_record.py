@@ -12,6 +12,7 @@ from give_drake.diagram.give_record import (
     grounded_object,
     grounding_summary,
     perception_health,
+    target_mark_summary,
 )
 
 PHASES = [{"phase": "RELAXED", "time": 0.0}, {"phase": "RAISING", "time": 1.0},
@@ -51,6 +52,17 @@ def test_grounding_takes_the_object_grounded_most_while_pointing():
     assert g["grounded_object"] == "peach" and g["grounded_is_target"]
     assert g["target_fraction"] == pytest.approx(0.5)
     assert not grounding_summary(vgp, "mango")["grounded_is_target"]
+
+
+def test_the_target_mark_summary_takes_the_object_marked_most():
+    vgp = [{"time": 0.1 * k, "mark_px": None, "mark_object": None} for k in range(3)] + \
+          [{"time": 0.3 + 0.1 * k, "mark_px": [1.0, 2.0], "mark_object": "mango"} for k in range(4)] + \
+          [{"time": 0.7, "mark_px": [5.0, 6.0], "mark_object": None}]
+    mark = target_mark_summary(vgp, "mango")
+    assert mark == {"shown_ticks": 5, "first_shown_time": pytest.approx(0.3),
+                    "marked_object": "mango", "marked_is_target": True}
+    assert not target_mark_summary(vgp, "peach")["marked_is_target"]
+    assert target_mark_summary([], "peach")["marked_object"] is None
 
 
 def test_gesture_to_instruction_from_the_phase_entry():

@@ -48,6 +48,22 @@ def test_ticks_log_hand_ray_grounding_and_arm():
     assert log.arm[0]["q"] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
 
 
+def test_ticks_log_the_target_mark_only_when_it_is_connected():
+    log, recorder, context = make()
+    recorder.GetInputPort("hand_observation").FixValue(context, HandObservation())
+    recorder.GetInputPort("ray_endpoint_px").FixValue(context, [np.nan, np.nan, 0.0])
+    simulator = Simulator(recorder, context)
+    simulator.AdvanceTo(0.05)
+    assert "mark_px" not in log.vgp[-1]
+    recorder.GetInputPort("target_mark_px").FixValue(context, [322.0, 241.0, 1.0])
+    simulator.AdvanceTo(0.15)
+    assert log.vgp[-1]["mark_px"] == [322.0, 241.0] and log.vgp[-1]["mark_object"] == "peach"
+    assert log.vgp[-1]["endpoint_px"] is None          # the hand is down, the mark stays
+    recorder.GetInputPort("target_mark_px").FixValue(context, [np.nan, np.nan, 0.0])
+    simulator.AdvanceTo(0.25)
+    assert log.vgp[-1]["mark_px"] is None and log.vgp[-1]["mark_object"] is None
+
+
 def test_sip_queries_are_logged_from_trigger_to_delivery():
     log, recorder, context = make()
     sip = recorder.GetInputPort("semantic_state")

@@ -192,6 +192,7 @@ def test_the_diagram_gives_the_flow_backend_no_privileged_input(tmp_path):
     for port in ("augmented_image", "wrist_image", "robot_state", "instruction", "arm_state"):
         assert policy.GetInputPort(port).HasValue(context), port
     assert give.system("visual_prompt").num_abstract_states() == 0
+    assert not give.diagram.HasOutputPort("target_mark_px")
 
 
 def test_a_marked_checkpoint_runs_in_a_diagram_that_keeps_the_mark(tmp_path):
@@ -200,8 +201,12 @@ def test_a_marked_checkpoint_runs_in_a_diagram_that_keeps_the_mark(tmp_path):
     scenario = load_scenario(DEFAULT_SCENARIO)
     scenario.vgp.mode, scenario.vgp.target_mark_hold_s = "ray", 30.0
     scenario.policy = _flow(_checkpoint(tmp_path, target_mark_hold_s=30.0))
-    vgp = MakeGiveDiagram(scenario).system("visual_prompt")
-    assert vgp.num_abstract_states() == 1
+    give = MakeGiveDiagram(scenario)
+    assert give.system("visual_prompt").num_abstract_states() == 1
+    assert give.diagram.HasOutputPort("target_mark_px")          # exported and recorded
+    recorder = give.system("give_recorder")
+    context = recorder.GetMyContextFromRoot(give.diagram.CreateDefaultContext())
+    assert recorder.GetInputPort("target_mark_px").HasValue(context)
 
 
 def test_a_negative_noise_scale_is_refused(tmp_path):
