@@ -21,10 +21,11 @@ the first rays on, until its last ray is ``target_mark_hold_s`` old.  A
 shorter run after it (a stray frame read as pointing while the hand rests)
 does not replace it.
 
-``TargetMarkMemory`` is immutable (``observe`` returns a new one), so a Drake
-abstract state holding it is shared, not copied, and the training data
-(``training/flow_data.py``) replays the recorded rays through the same code
-as the run-time ``VisualPromptSystem``.
+The ring is drawn by ``vgp.draw_target_mark``.  ``TargetMarkMemory`` is
+immutable (``observe`` returns a new one), so a Drake abstract state holding
+it is shared, not copied, and the training data (``training/flow_data.py``)
+replays the recorded rays through the same code as the run-time
+``VisualPromptSystem``.
 """
 
 from __future__ import annotations
@@ -32,13 +33,10 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
-import cv2
 import numpy as np
 
 MAX_RUN_RAYS = 300          # ends kept per run (30 s at 10 Hz); the oldest go first
 TIME_TOLERANCE_S = 1e-6     # frame times are sums of periods: ties are ties
-_SHIFT = 4                  # cv2 fixed-point drawing, as vgp.py
-_SCALE = 1 << _SHIFT
 
 
 @dc.dataclass(frozen=True)
@@ -101,12 +99,3 @@ def marks_over_frames(endpoints: list, fps: float, hold_s: float, gap_s: float,
         memory = memory.observe(t, end, gap_s, min_rays)
         marks.append(memory.mark_px(t, hold_s, min_rays))
     return marks
-
-
-def draw_target_mark(image: np.ndarray, mark_px, radius: int, thickness: int,
-                     colour: tuple) -> None:
-    """A ring of ``radius`` px around ``mark_px``, in place (nothing for None)."""
-    if mark_px is None or radius <= 0:
-        return
-    centre = tuple(int(round(float(c) * _SCALE)) for c in np.clip(mark_px, -1e5, 1e5))
-    cv2.circle(image, centre, radius * _SCALE, colour, thickness, cv2.LINE_AA, _SHIFT)

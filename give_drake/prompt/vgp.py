@@ -45,7 +45,6 @@ import numpy as np
 from give_drake.common.hand_types import HAND_BONES, NUM_KEYPOINTS, HandObservation
 from give_drake.common.camera import CameraIntrinsics
 from give_drake.prompt.config import TABLE_FRAMES, VGP_MODES, VgpConfig, validate_config
-from give_drake.prompt.target_mark import draw_target_mark
 
 INDEX_MCP, INDEX_PIP, INDEX_DIP, INDEX_TIP = 5, 6, 7, 8
 INDEX_CHAIN = (INDEX_MCP, INDEX_PIP, INDEX_DIP, INDEX_TIP)
@@ -470,6 +469,16 @@ def draw_ray(image: np.ndarray, ray: RayResult, config: VgpConfig) -> None:
                    config.ray_thickness, cv2.LINE_AA, _SHIFT)
 
 
+def draw_target_mark(image: np.ndarray, mark_px, config: VgpConfig) -> None:
+    """The target mark (``target_mark.py``): a ring around ``mark_px`` in the
+    ray's colour, in place; nothing for None."""
+    if mark_px is None:
+        return
+    cv2.circle(image, _fixed_point(mark_px), config.target_mark_radius * _SCALE,
+               _colour(config.ray_color, image.shape[2]), config.target_mark_thickness,
+               cv2.LINE_AA, _SHIFT)
+
+
 def check_image(image: np.ndarray) -> None:
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
         raise ValueError(f"VGP image must be HxWx3 or HxWx4 uint8, got {image.shape} {image.dtype}")
@@ -486,8 +495,7 @@ def draw_prompt(image: np.ndarray, obs: HandObservation, ray: RayResult,
     check_image(image)
     if config.mode == "none":
         return
-    draw_target_mark(image, mark_px, config.target_mark_radius, config.target_mark_thickness,
-                     _colour(config.ray_color, image.shape[2]))
+    draw_target_mark(image, mark_px, config)
     if not obs.hand_present:
         return
     draw_ray(image, ray, config)

@@ -147,15 +147,10 @@ class VisualPromptSystem(LeafSystem):
                     self._mark(context))
 
     def _calc_endpoint(self, context, output: BasicVector) -> None:
-        ray = self._ray(context)
-        if ray.valid:
-            output.SetFromVector([ray.endpoint_px[0], ray.endpoint_px[1], 1.0])
-        else:
-            output.SetFromVector([np.nan, np.nan, 0.0])
+        output.SetFromVector(_point_with_flag(self._ray(context).endpoint_px, 2))
 
     def _calc_mark(self, context, output: BasicVector) -> None:
-        mark = self._mark(context)
-        output.SetFromVector([np.nan, np.nan, 0.0] if mark is None else [mark[0], mark[1], 1.0])
+        output.SetFromVector(_point_with_flag(self._mark(context), 2))
 
     def _calc_hit_W(self, context, output: BasicVector) -> None:
         output.SetFromVector(_point_with_flag(self._ray(context).hit_W))
@@ -164,10 +159,11 @@ class VisualPromptSystem(LeafSystem):
         output.SetFromVector(_point_with_flag(self._ray(context).hit_C))
 
 
-def _point_with_flag(point) -> list[float]:
+def _point_with_flag(point, dims: int = 3) -> list[float]:
+    """(coordinates..., valid) of a ``dims``-d point: NaNs and 0 for None."""
     if point is None:
-        return [np.nan, np.nan, np.nan, 0.0]
-    return [float(point[0]), float(point[1]), float(point[2]), 1.0]
+        return [np.nan] * dims + [0.0]
+    return [*(float(x) for x in point[:dims]), 1.0]
 
 
 def _intrinsics(camera_info) -> CameraIntrinsics | None:

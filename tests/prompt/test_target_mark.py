@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from give_drake.prompt.config import VgpConfig
-from give_drake.prompt.target_mark import TargetMarkMemory, draw_target_mark, marks_over_frames
+from give_drake.prompt.target_mark import TargetMarkMemory, marks_over_frames
+from give_drake.prompt.vgp import draw_target_mark
 
 FPS, HOLD, GAP, MIN_RAYS = 10.0, 5.0, 1.0, 3
 
@@ -69,12 +70,13 @@ def test_off_shows_nothing():
 
 
 def test_the_ring_is_drawn_around_the_mark_and_not_over_it():
+    config = VgpConfig(target_mark_radius=10, target_mark_thickness=2)
     image = np.zeros((100, 120, 3), np.uint8)
-    draw_target_mark(image, (60.0, 50.0), 10, 2, (255, 0, 255))
+    draw_target_mark(image, (60.0, 50.0), config)
     assert image[50, 60].sum() == 0                         # the centre (the object) stays
     assert image[50, 70].sum() > 0 and image[40, 60].sum() > 0
     untouched = np.zeros_like(image)
-    draw_target_mark(untouched, None, 10, 2, (255, 0, 255))
+    draw_target_mark(untouched, None, config)
     assert not untouched.any()
 
 
