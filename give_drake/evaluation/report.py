@@ -372,6 +372,23 @@ def first_failure_table(records: list[dict]) -> str:
     return markdown_table(["Method"] + reasons, rows)
 
 
+def location_outcome_table(records: list[dict]) -> str:
+    """Outcomes per target location, one row per (method, location): Handover
+    as a rate with its interval, then the episodes per earliest failure.  A policy
+    that fails mostly where the arm reaches furthest shows up here, not in the
+    per-setting totals."""
+    reasons = sorted({first_failure(r) for r in records} - {"handover"})
+    rows = []
+    for method, group in group_by(records, method_of).items():
+        by_location = group_by(group, lambda r: trial_of(r).get("location", "?"))
+        for k, (location, cell) in enumerate(by_location.items()):
+            outcomes = [first_failure(r) for r in cell]
+            rows.append([method if k == 0 else "", str(location),
+                         stage_rates(cell)["handover"].cell()]
+                        + [f"{outcomes.count(n)}/{len(cell)}" for n in reasons])
+    return markdown_table(["Method", "Location", "Handover SR"] + reasons, rows)
+
+
 def failure_flag_table(records: list[dict]) -> str:
     """Episodes with each failure flag raised, per method (k/N)."""
     flag_names = sorted({name for r in records for name in failure_flags(r)})
@@ -556,6 +573,7 @@ def report_markdown(records: list[dict], runs: list[dict] | None = None,
     section("Timing per component", "timing", timing_table)
     section("Failure flags (episodes with the flag raised)", "flags", failure_flag_table)
     section("Outcome (success, or the earliest failure flag)", "flags", first_failure_table)
+    section("Outcome per target location", "flags", location_outcome_table)
     section("Where failures come from (first broken link of the GIVE pathway)", "flags",
             failure_cause_table)
     section("Where the fruit was dropped", "flags", drop_table)

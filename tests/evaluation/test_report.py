@@ -183,6 +183,22 @@ def test_first_failure_table_counts_outcomes():
     assert "| expert | 1/5 | 1/5 | 2/5 | 1/5 |" in table
 
 
+def test_location_outcome_table_splits_outcomes_by_target_location():
+    records = [make_record(location="A"),
+               make_record(location="A", stages=(False,) * 4, flags={"timeout": True}),
+               make_record(location="B"),
+               make_record(location="B", stages=(True, False, False, False),
+                           flags={"grasp_miss": True}),
+               make_record(location="B", stages=(True, False, False, False),
+                           flags={"grasp_miss": True})]
+    lines = report.location_outcome_table(records).splitlines()
+    assert lines[0] == "| Method | Location | Handover SR | grasp_miss | timeout |"
+    assert lines[2].startswith("| expert | A | 1/2 (50.0% [")
+    assert lines[2].endswith("| 0/2 | 1/2 |")
+    assert lines[3].startswith("|  | B | 1/3 (33.3% [")
+    assert lines[3].endswith("| 2/3 | 0/3 |")
+
+
 def test_failure_flag_table_counts_raised_flags():
     records = [make_record(flags={"wrong_target": True, "drop": False}),
                make_record(flags={"wrong_target": False, "drop": False}),
