@@ -20,6 +20,12 @@ class Preset:
 PRESETS = {
     "give": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_give.pt"),
                    "the shipped learned GIVE policy (flow matching, skeleton + ray + SIP)"),
+    # Beyond the paper: the target mark keeps a ring on the pointed-at fruit for 10 s
+    # after the gesture (``VgpConfig.target_mark_hold_s``), trained with late starts.
+    "give_mark": Preset("flow", ("vgp.mode=ray", "vgp.target_mark_hold_s=10",
+                                 "policy.flow.checkpoint=models/flow_give_mark.pt"),
+                        "the learned GIVE policy with the target mark (a ring on the "
+                        "pointed-at fruit for 10 s after the gesture; beyond the paper)"),
     # The paper's ablation (its Table 3): the same network and training, other inputs.
     "baseline": Preset("flow", ("vgp.mode=none", "policy.flow.checkpoint=models/flow_baseline.pt"),
                        "the learned ablation baseline (raw head image, base instruction)"),
