@@ -362,13 +362,17 @@ def failure_cause_table(records: list[dict]) -> str:
     return markdown_table(["Method"] + list(CAUSES), rows)
 
 
+def outcome_cells(records: list[dict], outcomes: list[str]) -> list[str]:
+    """k/N of ``records`` per outcome (``first_failure``), in the order given."""
+    counts = [first_failure(r) for r in records]
+    return [f"{counts.count(n)}/{len(records)}" for n in outcomes]
+
+
 def first_failure_table(records: list[dict]) -> str:
     """Episodes per outcome: ``handover`` (success) or the earliest failure flag."""
     reasons = sorted({first_failure(r) for r in records}, key=lambda n: (n != "handover", n))
-    rows = []
-    for method, group in group_by(records, method_of).items():
-        counts = [first_failure(r) for r in group]
-        rows.append([method] + [f"{counts.count(n)}/{len(group)}" for n in reasons])
+    rows = [[method] + outcome_cells(group, reasons)
+            for method, group in group_by(records, method_of).items()]
     return markdown_table(["Method"] + reasons, rows)
 
 
@@ -382,10 +386,8 @@ def location_outcome_table(records: list[dict]) -> str:
     for method, group in group_by(records, method_of).items():
         by_location = group_by(group, lambda r: trial_of(r).get("location", "?"))
         for k, (location, cell) in enumerate(by_location.items()):
-            outcomes = [first_failure(r) for r in cell]
             rows.append([method if k == 0 else "", str(location),
-                         stage_rates(cell)["handover"].cell()]
-                        + [f"{outcomes.count(n)}/{len(cell)}" for n in reasons])
+                         stage_rates(cell)["handover"].cell()] + outcome_cells(cell, reasons))
     return markdown_table(["Method", "Location", "Handover SR"] + reasons, rows)
 
 
