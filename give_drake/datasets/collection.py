@@ -433,11 +433,12 @@ def _run_frames(simulator, context, sampler, recorder, scenario, job) -> float:
 
 def block_conditions(block) -> list[dict]:
     """TrialSpec fields (all but the seed) of every cell of a suite block."""
-    from give_drake.evaluation.suite import diagonal_cells
+    from give_drake.evaluation.suite import block_overrides, diagonal_cells
 
     cells = diagonal_cells(block.locations, block.objects)
     return [{"setting": s, "participant": p, "location": loc, "target": obj,
-             "far_hand": block.far_hand, "scenario_file": block.scenario_file}
+             "far_hand": block.far_hand, "scenario_file": block.scenario_file,
+             "overrides": block_overrides(block, p)}
             for s, p in itertools.product(block.settings, block.participants)
             for loc, obj in cells]
 
@@ -554,7 +555,8 @@ def check_scenarios(conditions: list[dict], opts: CollectOptions):
     first, sizes = None, set()
     seen = set()
     for condition in conditions:
-        key = (condition["setting"], condition["scenario_file"], condition["participant"])
+        key = (condition["setting"], condition["scenario_file"], condition["participant"],
+               *condition["overrides"])
         if key in seen:
             continue
         seen.add(key)

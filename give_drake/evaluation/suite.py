@@ -57,6 +57,7 @@ class SuiteBlock:
     optional: bool = False              # run only when named in --blocks
     tables: list[str] = dc.field(default_factory=lambda: list(report.TABLES))
     scenario_file: str = ""             # replaces the setting's file (one setting only)
+    participants_file: str = ""         # replaces the scenario's human.participants_file
 
 
 @dc.dataclass
@@ -87,8 +88,10 @@ def load_suite(path) -> Suite:
         check_scenario_data(data, Suite)
         suite = yaml_load_typed(schema=Suite, data=text)
         for block in suite.blocks:
-            if block.scenario_file and not Path(block.scenario_file).is_absolute():
-                block.scenario_file = str((path.parent / block.scenario_file).resolve())
+            for field in ("scenario_file", "participants_file"):     # relative to the suite
+                value = getattr(block, field)
+                if value and not Path(value).is_absolute():
+                    setattr(block, field, str((path.parent / value).resolve()))
         check_suite(suite)
     except OSError as e:
         raise EvaluateError(f"{path}: cannot read suite file ({e.strerror})") from None
@@ -101,10 +104,18 @@ def load_suite(path) -> Suite:
     return suite
 
 
+def block_overrides(block: SuiteBlock, person: str = "") -> list[str]:
+    """The ``--set`` lines that make a scenario the block's: its participants file
+    and ``person`` (default the block's first), who must be in that file."""
+    if not block.participants_file:
+        return []
+    return [f"human.participants_file={block.participants_file}",
+            f"human.participant={person or block.participants[0]}"]
+
+
 def _setting_scenario(block: SuiteBlock, setting: int):
-    if block.scenario_file:
-        return load_scenario(block.scenario_file)
-    return load_scenario(DIAGRAMS_DIR / SETTING_FILES[setting])
+    path = block.scenario_file or DIAGRAMS_DIR / SETTING_FILES[setting]
+    return load_scenario(path, settings=block_overrides(block))
 
 
 def check_suite(suite: Suite) -> None:
@@ -165,7 +176,7 @@ def check_overrides(suite: Suite) -> None:
         for setting in block.settings:
             path = block.scenario_file or DIAGRAMS_DIR / SETTING_FILES[setting]
             try:
-                load_scenario(path, settings=suite.overrides)
+                load_scenario(path, settings=block_overrides(block) + suite.overrides)
             except ScenarioError as e:
                 raise EvaluateError(str(e)) from None
 
@@ -237,7 +248,7 @@ def block_jobs(block: SuiteBlock, suite: Suite, policies: list[str]) -> list[Job
                 spec = TrialSpec(setting=setting, target=target, location=location,
                                  participant=person, policy=policy, seed=seed,
                                  far_hand=block.far_hand, scenario_file=block.scenario_file,
-                                 overrides=list(suite.overrides))
+                                 overrides=block_overrides(block, person) + list(suite.overrides))
                 jobs.append(Job(dc.asdict(spec), block.name, suite.duration))
     return jobs
 

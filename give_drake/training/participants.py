@@ -200,3 +200,80 @@ def heldout_participants() -> list[Participant]:
 
     listed = load_participants(DIAGRAMS_DIR / "participants.yaml").values()
     return [p.participant for p in heldout_grid()] + [p for p in listed if p.split == "unseen"]
+
+
+# --- demonstration people -------------------------------------------------------------
+
+DEMO_SEED_BASE = 500_000           # inside TRAINING_SEEDS, apart from the hand renders' seeds
+
+
+def demonstration_people(count: int, first_seed: int = DEMO_SEED_BASE) -> list[Participant]:
+    """``count`` people for the policy's demonstrations, stratified like the
+    held-out grid: person i gets hand scale 0.7 + 0.6 (pi(i) + 1/2) / count and
+    skin parameter t = (sigma(i) + 1/2) / count for two permutations drawn from
+    ``first_seed`` (the stratum centres, so never a grid value), the rest from a
+    training seed; a look within ``HELDOUT_MARGIN`` of a held-out person (the grid
+    and the participants file's unseen people) is redrawn with the next seed.
+    Named ``demo_00``, ``demo_01``, ... with split "seen" (they are in the
+    training data)."""
+    if count < 1:
+        raise ValueError(f"demonstration_people: count must be >= 1, got {count}")
+    heldout = heldout_participants()
+    order = np.random.default_rng(first_seed)
+    scale_rank, skin_rank = order.permutation(count), order.permutation(count)
+    lo, hi = HAND_SCALE_RANGE
+    people, seed = [], first_seed + 1
+    for i in range(count):
+        while True:
+            if seed not in TRAINING_SEEDS:
+                raise ValueError(f"demonstration_people: ran out of training seeds at {seed}")
+            p = person_from_seed(seed, name=f"demo_{i:02d}",
+                                 hand_scale=lo + (hi - lo) * (scale_rank[i] + 0.5) / count,
+                                 skin_t=float((skin_rank[i] + 0.5) / count)).participant
+            seed += 1
+            if not too_close_to_heldout(p.skin_rgba, p.sleeve_rgba, p.hand_scale, heldout):
+                break
+        people.append(dc.replace(p, skin_rgba=[round(c, 4) for c in p.skin_rgba],
+                                 sleeve_rgba=[round(c, 4) for c in p.sleeve_rgba]))
+    return people
+
+
+def participants_yaml(people: list[Participant], header: str = "") -> str:
+    """A participants file (schema ParticipantSet) listing ``people``."""
+    import yaml
+
+    body = yaml.safe_dump({"participants": [dc.asdict(p) for p in people]},
+                          sort_keys=False, default_flow_style=None)
+    comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    return comment + body
+
+
+DEMO_FILE_HEADER = """Generated people for the policy's demonstrations (training/participants.py
+demonstration_people: stratified hand scale and skin tone, each look away from
+the held-out grid and the unseen participants).  Regenerate with
+  python -m give_drake.training.participants --demonstration-people {count} --out {out}
+Used by diagrams/suites/collect_people.yaml."""
+
+
+def main(argv=None) -> int:
+    import argparse
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(prog="python -m give_drake.training.participants",
+                                     description="Write a participants file of generated "
+                                                 "demonstration people.")
+    parser.add_argument("--demonstration-people", type=int, required=True, metavar="N")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    try:
+        people = demonstration_people(args.demonstration_people)
+    except ValueError as e:
+        parser.exit(2, f"error: {e}\n")
+    header = DEMO_FILE_HEADER.format(count=args.demonstration_people, out=args.out)
+    args.out.write_text(participants_yaml(people, header))
+    print(f"wrote {len(people)} people to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
