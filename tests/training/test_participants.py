@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 
 from give_drake.station.human_model import HAND_SCALE_RANGE
-from give_drake.training.participants import (HELDOUT_SEED_BASE, TRAINING_SEEDS, heldout_grid,
+from give_drake.training.participants import (HELDOUT_SEED_BASE, TRAINING_SEEDS,
+                                              demonstration_people, heldout_grid,
                                               heldout_participants, look_distance,
                                               person_from_seed, too_close_to_heldout,
                                               training_person)
+from give_drake.training.participants import main as participants_main
 
 
 def test_training_and_heldout_seeds_are_disjoint():
@@ -54,3 +56,33 @@ def test_look_distance_and_the_heldout_margin():
                          person.sleeve_rgba, person.hand_scale) > 0.5
     names = {p.name for p in heldout_participants()}
     assert {"unseen_1", "unseen_2"} <= names and "seen" not in names
+
+
+def test_demonstration_people_are_stratified_and_away_from_the_heldout_people():
+    people = demonstration_people(8)
+    assert [p.name for p in people] == [f"demo_{i:02d}" for i in range(8)]
+    assert all(p.split == "seen" for p in people)
+    lo, hi = HAND_SCALE_RANGE
+    scales = np.sort([p.hand_scale for p in people])      # one per stratum of width 0.075
+    assert np.allclose(scales, lo + (hi - lo) * (np.arange(8) + 0.5) / 8, atol=1e-4)
+    brightness = np.sort([np.mean(p.skin_rgba[:3]) for p in people])
+    assert brightness[0] < 0.3 and brightness[-1] > 0.7      # dark to light skin
+    heldout = heldout_participants()
+    assert not any(too_close_to_heldout(p.skin_rgba, p.sleeve_rgba, p.hand_scale, heldout)
+                   for p in people)
+    assert demonstration_people(8) == people                 # a function of the seed only
+    with pytest.raises(ValueError, match="count must be >= 1"):
+        demonstration_people(0)
+
+
+def test_the_shipped_demonstration_file_is_the_generator_output(tmp_path, capsys):
+    from give_drake.common.paths import DIAGRAMS_DIR
+    from give_drake.station.human_model import load_participants
+
+    shipped = DIAGRAMS_DIR / "demo_participants.yaml"
+    people = list(load_participants(shipped).values())
+    assert people == demonstration_people(len(people))
+    out = tmp_path / "people.yaml"
+    assert participants_main(["--demonstration-people", "3", "--out", str(out)]) == 0
+    assert list(load_participants(out).values()) == demonstration_people(3)
+    assert "--demonstration-people 3" in out.read_text().splitlines()[3]
