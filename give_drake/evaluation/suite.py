@@ -109,7 +109,10 @@ def block_overrides(block: SuiteBlock, person: str = "") -> list[str]:
     and ``person`` (default the block's first), who must be in that file."""
     if not block.participants_file:
         return []
-    return [f"human.participants_file={block.participants_file}",
+    path = Path(block.participants_file)
+    if path.is_relative_to(DIAGRAMS_DIR):        # as scenarios name it: portable keys
+        path = path.relative_to(DIAGRAMS_DIR)
+    return [f"human.participants_file={path}",
             f"human.participant={person or block.participants[0]}"]
 
 

@@ -60,3 +60,12 @@ def test_a_participant_missing_from_the_block_file_is_one_line(tmp_path):
     with pytest.raises(EvaluateError, match=r"blocks\[0\].participants': unknown participant "
                                             r"'seen' \(known: ada, bo\)"):
         load_suite(_people_suite(tmp_path, participants="[ada, seen]"))
+
+
+def test_a_participants_file_under_diagrams_is_named_as_scenarios_name_it():
+    from give_drake.common.paths import DIAGRAMS_DIR
+    from give_drake.evaluation.suite import block_overrides, load_suite
+
+    suite = load_suite(DIAGRAMS_DIR / "suites" / "collect_people.yaml")
+    assert block_overrides(suite.blocks[0], "demo_03") == [
+        "human.participants_file=demo_participants.yaml", "human.participant=demo_03"]
