@@ -26,8 +26,7 @@ PRESETS = {
                                  "policy.flow.checkpoint=models/flow_give_mark.pt"),
                         "the learned GIVE policy with the target mark (a ring on the "
                         "pointed-at fruit for 10 s after the gesture; beyond the paper)"),
-    # The same recipe on demonstrations of eight generated people (none evaluated):
-    # 27/30 on the paper's trials, 22/30 on participants; misses the default grasp.
+    # Not `give` itself: it misses the default scenario's grasp (BENCHMARKS.md, session 22).
     "give_people": Preset("flow", ("vgp.mode=ray", "policy.flow.checkpoint=models/flow_give_people.pt"),
                           "the learned GIVE policy trained on demonstrations of eight generated "
                           "people (diagrams/demo_participants.yaml) instead of the seen one"),
